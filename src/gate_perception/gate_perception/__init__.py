@@ -1,0 +1,1 @@
+"""ArUco gate detection and PnP: the nearest gate's pose from the camera image."""

@@ -1,0 +1,1 @@
+"""The paper's two gate-racing strategies as a cmd_vel controller, and the launch-free race runner tello-race."""

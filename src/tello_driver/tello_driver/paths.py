@@ -1,0 +1,37 @@
+"""Where the shared `params/` folder is, in a source checkout and in a colcon install."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+ENV_VAR = "TELLO_RACING_PARAMS"
+
+
+def params_dir() -> Path:
+    """`$TELLO_RACING_PARAMS`, else the checkout's params/ (editable install), else
+    share/tello_driver/params of a colcon install."""
+    env = os.environ.get(ENV_VAR)
+    if env:
+        return Path(env)
+    for parent in Path(__file__).resolve().parents:
+        candidate = parent / "params"
+        if (candidate / "camera").is_dir() and (candidate / "tracks").is_dir():
+            return candidate
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory("tello_driver")) / "params"
+    except Exception as exc:  # noqa: BLE001 - any failure here means "not installed"
+        raise FileNotFoundError(
+            f"cannot find the params/ folder: set {ENV_VAR} or install tello_driver") from exc
+
+
+def default_camera_file() -> Path:
+    return params_dir() / "camera" / "tello_960x720.yaml"
+
+
+def resolve_param_path(value: str, subdir: str = "") -> Path:
+    """A user-given path as is when it exists, else relative to params/<subdir>/."""
+    path = Path(value).expanduser()
+    if path.exists() or path.is_absolute():
+        return path
+    return params_dir() / subdir / value

@@ -1,0 +1,1 @@
+"""Kinematic Tello with a rendered camera and a referee (drop-in for the driver), and a Tello SDK emulator on UDP."""
