@@ -1,7 +1,7 @@
 """Camera calibration in the camera_calibration / camera_info_manager YAML format."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +19,7 @@ class CameraCalibration:
     camera_matrix: np.ndarray          # 3x3 K
     distortion: np.ndarray             # plumb_bob k1 k2 p1 p2 k3
     distortion_model: str = "plumb_bob"
-    rectification: np.ndarray = np.eye(3)
+    rectification: np.ndarray = field(default_factory=lambda: np.eye(3))
     projection: np.ndarray | None = None   # 3x4 P; defaults to [K|0]
     camera_name: str = "tello_front"
 
