@@ -1,0 +1,20 @@
+# gate_detector: ArUco gate detection (gate_perception). Defaults = the three_gates gates
+# (DICT_4X4_50, 8 cm markers in the bottom-right corner); the paper used DICT_ARUCO_ORIGINAL
+# id 303, 65 mm, on every gate (set dictionary/marker_size_m, or point `track` at a track file).
+/**:
+  ros__parameters:
+    dictionary: DICT_4X4_50          # cv2.aruco dictionary name
+    marker_size_m: 0.08              # black border to black border
+    marker_offset_m: [0.19, -0.19]   # marker centre from gate centre, [+right, +up] as seen approaching
+    selection: nearest               # nearest (the paper) | expected_id (runtime-changeable)
+    expected_id: -1                  # marker id of the gate to report when selection = expected_id
+    track: ""                        # optional params/tracks file: per-id geometry + dictionary; other ids ignored
+    camera_file: ""                  # fallback intrinsics when camera_info is missing/zero ("" = params/camera/tello_960x720.yaml)
+    # speed levers (test/benchmarks/bench_perception.py measures them)
+    tracking: true                   # search windows around the predicted markers, full frame when lost
+    search_scale: 0.5                # full-frame search on an image downscaled by this, corners refined at full size
+    rescan_period: 10                # frames between full-frame searches while tracking (finds new gates)
+    roi_margin: 0.6                  # tracking window: marker sides added on each side of the prediction
+    thresh_win: 7                    # adaptive threshold window (px of the searched image)
+    upright_prior: true              # IPPE ambiguity: prefer the upright gate when both poses fit
+    stats_period_s: 10.0             # log detect_ms p50 this often

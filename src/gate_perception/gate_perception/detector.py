@@ -1,0 +1,422 @@
+"""Gate detection: ArUco markers -> pose of each gate's opening in the camera optical frame.
+
+Pure (no rclpy). The pipeline of the paper (detect every full frame with OpenCV defaults, pose
+per marker) lives in baseline.py for the benchmark; this one is the fast and accurate version:
+
+- tracking: while markers are known, search only a window around each predicted marker (last
+  corners moved by the last image velocity, grown by `roi_margin` marker sides) at full
+  resolution; fall back to a full-frame search in the same frame when a tracked marker is missed,
+  and rescan the full frame every `rescan_period` frames to pick up gates coming into view;
+- lost mode: the full-frame search runs on an image downscaled by `search_scale` with one tuned
+  adaptive-threshold window, then every corner is refined on the full-resolution image with
+  cornerSubPix (a downscaled search alone would cost accuracy);
+- pose: solvePnPGeneric(SOLVEPNP_IPPE_SQUARE) with the calibration's K and D; of the two planar
+  solutions the one with the lower reprojection error wins, unless they explain the corners
+  about equally well, when the one closer to an upright gate seen by a level camera wins (gates
+  stand upright; the Tello flies within a few degrees of level);
+- gate centre = marker position + R_marker @ (-offset_right, -offset_up, 0); the gate frame is
+  the marker frame (x right, y up, z out of the approach face), see the conventions.
+
+OpenCV >= 4.7 and 5.x: `markers_from_aruco` accepts ids as None (4.x, nothing found), an empty
+array (5.x), (N, 1) (4.x) or (N,) (5.x).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import cv2
+import numpy as np
+
+from .image import to_gray
+
+SELECTIONS = ("nearest", "expected_id")
+
+
+class ConfigError(ValueError):
+    """A detector configuration that cannot work; the message names the field."""
+
+
+@dataclass(frozen=True)
+class GateGeometry:
+    """What the detector needs of a gate: the marker's size and where it sits on the gate."""
+    marker_size_m: float = 0.08                          # black border to black border
+    marker_offset_m: tuple[float, float] = (0.19, -0.19)  # marker centre from gate centre, (+right, +up)
+
+    def validate(self, where: str = "geometry") -> None:
+        if not (math.isfinite(self.marker_size_m) and self.marker_size_m > 0):
+            raise ConfigError(f"{where}.marker_size_m must be a positive number, got {self.marker_size_m!r}")
+        if len(self.marker_offset_m) != 2 or not all(math.isfinite(v) for v in self.marker_offset_m):
+            raise ConfigError(f"{where}.marker_offset_m must be two finite numbers, got {self.marker_offset_m!r}")
+
+    def object_points(self) -> np.ndarray:
+        """Marker corners in the marker frame, in ArUco's corner order (TL, TR, BR, BL)."""
+        h = self.marker_size_m / 2.0
+        return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+    def centre_in_marker_frame(self) -> np.ndarray:
+        return np.array([-self.marker_offset_m[0], -self.marker_offset_m[1], 0.0])
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    dictionary: str = "DICT_4X4_50"
+    geometry: GateGeometry = GateGeometry()
+    #: per-id geometry (from a track file); ids not listed use `geometry`, or are ignored when
+    #: `only_known_ids` (then a stray marker in the room is not taken for a gate)
+    geometry_by_id: Mapping[int, GateGeometry] = field(default_factory=dict)
+    only_known_ids: bool = False
+    selection: str = "nearest"          # "nearest" (the paper) or "expected_id"
+    expected_id: int = -1
+    # --- speed levers (see the module docstring; the benchmark measures each) ---
+    tracking: bool = True
+    roi_margin: float = 0.6             # marker sides added on each side of the predicted marker
+    roi_min_px: int = 48
+    rescan_period: int = 10             # frames between full-frame searches while tracking
+    search_scale: float = 0.5           # lost-mode full-frame search resolution factor
+    thresh_win_min: int = 7             # adaptive threshold window(s), in pixels of the searched image
+    thresh_win_max: int = 7
+    thresh_win_step: int = 10
+    min_marker_px: float = 8.0          # smallest marker side searched, in pixels of the searched image
+    corner_subpix: bool = True          # full-resolution cornerSubPix of every corner
+    upright_prior: bool = True          # IPPE ambiguity: prefer the upright gate when both fit
+    #: overrides of any cv2.aruco.DetectorParameters attribute, applied to every search
+    aruco_parameters: Mapping[str, float] = field(default_factory=dict)
+
+    def validate(self) -> None:
+        if not isinstance(self.dictionary, str) or getattr(cv2.aruco, self.dictionary, None) is None \
+                or not self.dictionary.startswith("DICT_"):
+            raise ConfigError(f"dictionary {self.dictionary!r} is not a cv2.aruco dictionary (e.g. DICT_4X4_50)")
+        self.geometry.validate("geometry")
+        for marker_id, geo in self.geometry_by_id.items():
+            geo.validate(f"geometry_by_id[{marker_id}]")
+        if self.selection not in SELECTIONS:
+            raise ConfigError(f"selection {self.selection!r} is not one of {', '.join(SELECTIONS)}")
+        if self.selection == "expected_id" and self.expected_id < 0:
+            raise ConfigError("selection 'expected_id' needs expected_id >= 0")
+        if not 0.1 <= self.search_scale <= 1.0:
+            raise ConfigError(f"search_scale must be in [0.1, 1], got {self.search_scale}")
+        if self.roi_margin < 0.1:
+            raise ConfigError(f"roi_margin must be >= 0.1 marker sides, got {self.roi_margin}")
+        if self.rescan_period < 1:
+            raise ConfigError(f"rescan_period must be >= 1 frame, got {self.rescan_period}")
+        if self.thresh_win_min < 3 or self.thresh_win_max < self.thresh_win_min or self.thresh_win_step < 1:
+            raise ConfigError("adaptive threshold windows need 3 <= thresh_win_min <= thresh_win_max "
+                              "and thresh_win_step >= 1")
+        if self.min_marker_px < 4:
+            raise ConfigError(f"min_marker_px must be >= 4, got {self.min_marker_px}")
+        probe = cv2.aruco.DetectorParameters()
+        for name in self.aruco_parameters:
+            if not hasattr(probe, name):
+                raise ConfigError(f"aruco_parameters: {name!r} is not a cv2.aruco.DetectorParameters field")
+
+    def geometry_for(self, marker_id: int) -> GateGeometry | None:
+        geo = self.geometry_by_id.get(marker_id)
+        if geo is None and not self.only_known_ids:
+            return self.geometry
+        return geo
+
+
+@dataclass(frozen=True)
+class GateDetection:
+    marker_id: int
+    corners_px: np.ndarray           # (4, 2) full-resolution marker corners, TL TR BR BL
+    position_m: np.ndarray           # (3,) gate centre, optical frame
+    rotation: np.ndarray             # (3, 3) gate frame -> optical frame
+    marker_position_m: np.ndarray    # (3,) marker centre, optical frame
+    reprojection_error_px: float
+
+    @property
+    def distance_m(self) -> float:
+        return float(np.linalg.norm(self.position_m))
+
+    def quaternion_xyzw(self) -> np.ndarray:
+        return rotation_to_quaternion(self.rotation)
+
+
+@dataclass(frozen=True)
+class DetectionResult:
+    gates: tuple[GateDetection, ...]    # every gate seen, nearest first
+    chosen: GateDetection | None        # by the selection mode; None when no (matching) gate
+    detect_ms: float                    # wall time of detect(), conversion to gray included
+    mode: str                           # "roi" (tracked windows only) or "full" (a full-frame search ran)
+
+
+def rotation_to_quaternion(r: np.ndarray) -> np.ndarray:
+    """(x, y, z, w) of a rotation matrix, w >= 0."""
+    m = np.asarray(r, dtype=float)
+    w = math.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2.0
+    x = math.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2.0
+    y = math.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2.0
+    z = math.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2.0
+    x = math.copysign(x, m[2, 1] - m[1, 2])
+    y = math.copysign(y, m[0, 2] - m[2, 0])
+    z = math.copysign(z, m[1, 0] - m[0, 1])
+    q = np.array([x, y, z, w])
+    return q / np.linalg.norm(q)
+
+
+def markers_from_aruco(corners: Sequence[np.ndarray] | None, ids: np.ndarray | None) -> list[tuple[int, np.ndarray]]:
+    """(id, (4, 2) float corners) per marker from detectMarkers' output in any OpenCV version:
+    ids None (4.x, nothing found), empty (5.x), shape (N, 1) (4.x) or (N,) (5.x)."""
+    if ids is None or corners is None:
+        return []
+    flat = np.asarray(ids).reshape(-1)
+    if flat.size == 0:
+        return []
+    if len(corners) != flat.size:
+        raise ValueError(f"detectMarkers returned {len(corners)} corner sets for {flat.size} ids")
+    return [(int(i), np.asarray(c, dtype=np.float64).reshape(4, 2)) for i, c in zip(flat, corners)]
+
+
+def aruco_dictionary(name: str):
+    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
+
+
+def solve_marker_pose(corners_px: np.ndarray, geometry: GateGeometry, camera_matrix: np.ndarray,
+                      distortion: np.ndarray, upright_prior: bool = True
+                      ) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(R marker->optical, t marker centre, reprojection error px) or None when PnP fails."""
+    obj = geometry.object_points()
+    img = np.ascontiguousarray(corners_px, dtype=np.float64).reshape(4, 1, 2)
+    try:
+        n, rvecs, tvecs, errors = cv2.solvePnPGeneric(obj, img, camera_matrix, distortion,
+                                                      flags=cv2.SOLVEPNP_IPPE_SQUARE)
+    except cv2.error:
+        return None
+    if not n:
+        return None
+    errors = np.asarray(errors, dtype=float).reshape(-1)
+    candidates = []
+    for rvec, tvec, err in zip(rvecs, tvecs, errors):
+        t = np.asarray(tvec, dtype=float).reshape(3)
+        if t[2] <= 0 or not np.all(np.isfinite(t)):
+            continue
+        r, _ = cv2.Rodrigues(np.asarray(rvec, dtype=float))
+        candidates.append((float(err), r, t))
+    if not candidates:
+        return None
+    candidates.sort(key=lambda c: c[0])
+    best = candidates[0]
+    if upright_prior and len(candidates) > 1:
+        other = candidates[1]
+        # both explain the corners within noise: the flip is along the viewing ray and only
+        # the prior can tell them apart. Gate up (marker y) should point to optical -y.
+        if other[0] < 1.5 * best[0] + 0.05:
+            best = max(candidates[:2], key=lambda c: -c[1][1, 1])
+    return best[1], best[2], best[0]
+
+
+def gate_from_marker(marker_id: int, corners_px: np.ndarray, geometry: GateGeometry, camera_matrix: np.ndarray,
+                     distortion: np.ndarray, upright_prior: bool = True) -> GateDetection | None:
+    pose = solve_marker_pose(corners_px, geometry, camera_matrix, distortion, upright_prior)
+    if pose is None:
+        return None
+    r, t, err = pose
+    centre = t + r @ geometry.centre_in_marker_frame()
+    return GateDetection(marker_id=marker_id, corners_px=np.asarray(corners_px, dtype=np.float64).reshape(4, 2),
+                         position_m=centre, rotation=r, marker_position_m=t, reprojection_error_px=err)
+
+
+def select_gate(gates: Sequence[GateDetection], selection: str, expected_id: int) -> GateDetection | None:
+    """`nearest`: the gate centre closest to the camera (what the paper meant to do: its code
+    let the last marker win). `expected_id`: the nearest gate carrying that id, else none."""
+    pool = list(gates) if selection == "nearest" else [g for g in gates if g.marker_id == expected_id]
+    return min(pool, key=lambda g: g.distance_m) if pool else None
+
+
+@dataclass
+class _Track:
+    marker_id: int
+    corners: np.ndarray             # (4, 2) last full-resolution corners
+    velocity: np.ndarray            # (2,) px per frame of the centroid
+
+
+def _odd(n: float) -> int:
+    k = max(3, int(round(n)))
+    return k if k % 2 else k + 1
+
+
+class GateDetector:
+    """Stateful (tracking) detector. Not thread-safe: one per image stream."""
+
+    def __init__(self, config: DetectorConfig, camera_matrix: np.ndarray, distortion: np.ndarray) -> None:
+        config.validate()
+        self.config = config
+        self.set_intrinsics(camera_matrix, distortion)
+        self._dictionary = aruco_dictionary(config.dictionary)
+        self._full = cv2.aruco.ArucoDetector(self._dictionary, self._full_parameters())
+        self._roi_params = self._base_parameters()
+        self._roi_params.minMarkerPerimeterRate = 0.2
+        self._roi_params.maxMarkerPerimeterRate = 4.0
+        self._roi = cv2.aruco.ArucoDetector(self._dictionary, self._roi_params)
+        self._tracks: list[_Track] = []
+        self._frames_since_full = 0
+        self._shape: tuple[int, int] | None = None
+
+    # --- configuration ---------------------------------------------------------------------
+    def set_intrinsics(self, camera_matrix: np.ndarray, distortion: np.ndarray) -> None:
+        k = np.asarray(camera_matrix, dtype=np.float64).reshape(3, 3)
+        if not (np.all(np.isfinite(k)) and k[0, 0] > 0 and k[1, 1] > 0):
+            raise ConfigError(f"camera matrix has no positive focal length: {k.tolist()}")
+        self.camera_matrix = k
+        self.distortion = np.asarray(distortion, dtype=np.float64).reshape(-1)
+
+    def set_selection(self, selection: str, expected_id: int) -> None:
+        from dataclasses import replace
+        cfg = replace(self.config, selection=selection, expected_id=expected_id)
+        cfg.validate()
+        self.config = cfg
+
+    def _base_parameters(self):
+        p = cv2.aruco.DetectorParameters()
+        # corners are refined by our own full-resolution cornerSubPix (same in every mode)
+        p.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
+        p.adaptiveThreshWinSizeMin = self.config.thresh_win_min
+        p.adaptiveThreshWinSizeMax = self.config.thresh_win_max
+        p.adaptiveThreshWinSizeStep = self.config.thresh_win_step
+        for name, value in self.config.aruco_parameters.items():
+            setattr(p, name, type(getattr(p, name))(value))
+        return p
+
+    def _full_parameters(self):
+        p = self._base_parameters()
+        return p
+
+    def _set_full_perimeter_rate(self, searched_shape: tuple[int, int]) -> None:
+        rate = 4.0 * self.config.min_marker_px / max(searched_shape)
+        if "minMarkerPerimeterRate" not in self.config.aruco_parameters and \
+                abs(self._full_perimeter_rate - rate) > 1e-9:
+            p = self._full_parameters()
+            p.minMarkerPerimeterRate = rate
+            self._full.setDetectorParameters(p)
+        self._full_perimeter_rate = rate
+
+    _full_perimeter_rate = -1.0
+
+    def reset(self) -> None:
+        """Forget the tracks (e.g. after a gap in the stream)."""
+        self._tracks = []
+        self._frames_since_full = 0
+
+    # --- detection -------------------------------------------------------------------------
+    def detect(self, image: np.ndarray) -> DetectionResult:
+        start = time.perf_counter()
+        gray = to_gray(image)
+        if self._shape != gray.shape:
+            self.reset()
+            self._shape = gray.shape
+        markers: list[tuple[int, np.ndarray]] | None = None
+        mode = "full"
+        cfg = self.config
+        if cfg.tracking and self._tracks and self._frames_since_full < cfg.rescan_period:
+            markers = self._search_tracks(gray)
+            mode = "roi"
+        if markers is None:
+            markers = self._search_full(gray)
+            self._frames_since_full = 0
+        else:
+            self._frames_since_full += 1
+        gates = []
+        for marker_id, corners in markers:
+            geo = cfg.geometry_for(marker_id)
+            if geo is None:
+                continue
+            g = gate_from_marker(marker_id, corners, geo, self.camera_matrix, self.distortion, cfg.upright_prior)
+            if g is not None:
+                gates.append(g)
+        gates.sort(key=lambda g: g.distance_m)
+        self._update_tracks(markers)
+        chosen = select_gate(gates, cfg.selection, cfg.expected_id)
+        return DetectionResult(gates=tuple(gates), chosen=chosen,
+                               detect_ms=(time.perf_counter() - start) * 1e3, mode=mode)
+
+    def _search_full(self, gray: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        scale = self.config.search_scale
+        if scale < 1.0:
+            small = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        else:
+            small = gray
+        self._set_full_perimeter_rate(small.shape)
+        corners, ids, _ = self._full.detectMarkers(small)
+        found = markers_from_aruco(corners, ids)
+        if scale < 1.0:
+            # pixel centres: full = (small + 0.5) / scale - 0.5
+            found = [(i, (c + 0.5) / scale - 0.5) for i, c in found]
+        return [(i, self._refine(gray, c)) for i, c in found]
+
+    def _search_tracks(self, gray: np.ndarray) -> list[tuple[int, np.ndarray]] | None:
+        """Markers found in the tracked windows, or None when one was missed (then the caller
+        searches the full frame, so losing the track costs no detection)."""
+        h, w = gray.shape
+        found: list[tuple[int, np.ndarray]] = []
+        for track in self._tracks:
+            predicted = track.corners + track.velocity
+            lo = predicted.min(axis=0)
+            hi = predicted.max(axis=0)
+            side = float(np.max(hi - lo))
+            grow = max(self.config.roi_margin * side, self.config.roi_min_px / 2.0)
+            x0, y0 = int(max(0, math.floor(lo[0] - grow))), int(max(0, math.floor(lo[1] - grow)))
+            x1, y1 = int(min(w, math.ceil(hi[0] + grow) + 1)), int(min(h, math.ceil(hi[1] + grow) + 1))
+            if x1 - x0 < 16 or y1 - y0 < 16:
+                return None
+            if (x1 - x0) * (y1 - y0) > 0.5 * w * h:
+                return None   # a huge marker: the full search (decimated) is cheaper
+            # the threshold window follows the marker's module size (1/6 of a 4x4 marker)
+            module = side / 6.0
+            win = _odd(min(max(module * 1.5, 5), 41))
+            p = self._roi_params
+            if p.adaptiveThreshWinSizeMin != win:
+                p.adaptiveThreshWinSizeMin = win
+                p.adaptiveThreshWinSizeMax = win
+                self._roi.setDetectorParameters(p)
+            crop = gray[y0:y1, x0:x1]
+            corners, ids, _ = self._roi.detectMarkers(crop)
+            hits = [(i, c + (x0, y0)) for i, c in markers_from_aruco(corners, ids) if i == track.marker_id]
+            if not hits:
+                return None
+            # the hit nearest the prediction (another gate with the same id may be in the window)
+            centre = predicted.mean(axis=0)
+            marker_id, corners_full = min(hits, key=lambda m: float(np.linalg.norm(m[1].mean(axis=0) - centre)))
+            if any(np.allclose(corners_full, c, atol=2.0) for _, c in found):
+                continue   # two tracks converged onto one marker
+            found.append((marker_id, self._refine(gray, corners_full)))
+        return found
+
+    def _refine(self, gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
+        if not self.config.corner_subpix:
+            return corners
+        side = float(np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1)))
+        # half window ~ 40% of a module: big enough to see the corner's two edges, small enough
+        # to keep the neighbouring bit corners out
+        half = int(min(6, max(2, round(0.4 * side / 6.0))))
+        pts = np.ascontiguousarray(corners, dtype=np.float32).reshape(-1, 1, 2)
+        h, w = gray.shape
+        if np.any(pts < half + 1) or np.any(pts[..., 0] > w - half - 2) or np.any(pts[..., 1] > h - half - 2):
+            return corners
+        cv2.cornerSubPix(gray, pts, (half, half), (-1, -1),
+                         (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+        refined = pts.reshape(4, 2).astype(np.float64)
+        # a refinement that ran away (blur, occlusion) is worse than the raw corner
+        if np.max(np.linalg.norm(refined - corners, axis=1)) > max(2.0, 0.5 * side / 6.0 + 1.0):
+            return corners
+        return refined
+
+    def _update_tracks(self, markers: list[tuple[int, np.ndarray]]) -> None:
+        if not self.config.tracking:
+            return
+        new: list[_Track] = []
+        for marker_id, corners in markers:
+            centre = corners.mean(axis=0)
+            prev = [t for t in self._tracks if t.marker_id == marker_id]
+            velocity = np.zeros(2)
+            if prev:
+                nearest = min(prev, key=lambda t: float(np.linalg.norm(t.corners.mean(axis=0) - centre)))
+                step = centre - nearest.corners.mean(axis=0)
+                side = float(np.max(np.ptp(corners, axis=0)))
+                if np.linalg.norm(step) < 2.0 * side:
+                    velocity = step
+            new.append(_Track(marker_id, corners.copy(), velocity))
+        self._tracks = new

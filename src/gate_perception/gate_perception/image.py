@@ -1,0 +1,57 @@
+"""sensor_msgs/Image fields -> numpy image, with a clear reason for every image we cannot use.
+
+Pure (no rclpy): the node hands over the message fields, so every bad-image case is unit-tested
+without ROS. Supported encodings are those a Tello driver or the sim can produce.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: encoding -> channels
+ENCODINGS = {"bgr8": 3, "rgb8": 3, "mono8": 1}
+
+
+class ImageError(ValueError):
+    """An image the detector cannot use; the message says why (for a throttled warning)."""
+
+
+def image_from_fields(encoding: str, width: int, height: int, step: int, data) -> np.ndarray:
+    """The image as HxWx3 BGR (bgr8, rgb8) or HxW (mono8) uint8; raises ImageError.
+
+    `data` is anything exposing the buffer protocol (bytes, array.array, ndarray). Rows may be
+    padded (step > width * channels); the padding is dropped by a view, not a copy.
+    """
+    channels = ENCODINGS.get(encoding)
+    if channels is None:
+        raise ImageError(f"unsupported encoding {encoding!r} (supported: {', '.join(ENCODINGS)})")
+    if width <= 0 or height <= 0:
+        raise ImageError(f"empty image ({width}x{height})")
+    row_bytes = width * channels
+    if step < row_bytes:
+        raise ImageError(f"step {step} is shorter than a row of {width} px {encoding} ({row_bytes} bytes)")
+    try:
+        buf = np.frombuffer(data, dtype=np.uint8)
+    except (TypeError, ValueError) as exc:
+        raise ImageError(f"image data is not a byte buffer: {exc}") from exc
+    if buf.size == 0:
+        raise ImageError("empty image data")
+    if buf.size != step * height:
+        raise ImageError(f"data has {buf.size} bytes, {width}x{height} {encoding} with step {step} "
+                         f"needs {step * height}")
+    rows = buf.reshape(height, step)[:, :row_bytes]
+    if channels == 1:
+        return rows
+    image = rows.reshape(height, width, 3)
+    if encoding == "rgb8":
+        image = image[:, :, ::-1]
+    return image
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """A contiguous uint8 HxW image (the detector's input) from BGR or gray."""
+    import cv2
+    if image.ndim == 2:
+        return np.ascontiguousarray(image)
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2GRAY)
+    raise ImageError(f"expected HxW or HxWx3 image, got shape {image.shape}")

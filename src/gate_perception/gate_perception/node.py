@@ -1,0 +1,263 @@
+"""gate_detector: image_raw + camera_info -> gate_pose, gates, detect_ms (and debug_image).
+
+Wiring only; the detector is gate_perception.detector. Parameters (params/gate_detector.yaml):
+dictionary, marker_size_m, marker_offset_m, selection (nearest | expected_id), expected_id,
+track (a params/tracks file: per-id marker geometry and the dictionary, other ids ignored),
+camera_file (fallback intrinsics when camera_info is missing or all zero), and the speed levers
+of DetectorConfig. selection and expected_id can be changed at runtime; the rest is read-only.
+"""
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+from collections import deque
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import Float64
+
+from tello_driver.calibration import CalibrationError, load_calibration
+from tello_driver.paths import default_camera_file, resolve_param_path
+
+from .detector import SELECTIONS, ConfigError, DetectionResult, DetectorConfig, GateDetection, GateDetector, GateGeometry
+from .image import ImageError, image_from_fields
+
+CAMERA_FRAME = "camera_optical_frame"
+RUNTIME_PARAMS = ("selection", "expected_id")
+
+
+def geometry_from_track(path: str) -> tuple[str, dict[int, GateGeometry]]:
+    """(dictionary, geometry by marker id) of a track file; ConfigError when the track mixes
+    dictionaries or gives one id two geometries (the detector could not tell them apart)."""
+    from tello_sim.track import TrackError, load_track
+    try:
+        track = load_track(resolve_param_path(path, "tracks"))
+    except TrackError as exc:
+        raise ConfigError(f"track: {exc}") from exc
+    if len(track.dictionaries) != 1:
+        raise ConfigError(f"track {path}: gates use several dictionaries {sorted(track.dictionaries)}; "
+                          "one detector searches one dictionary")
+    by_id: dict[int, GateGeometry] = {}
+    for gate in track.gates:
+        geo = GateGeometry(marker_size_m=gate.marker_size, marker_offset_m=tuple(gate.marker_offset))
+        if by_id.setdefault(gate.marker_id, geo) != geo:
+            raise ConfigError(f"track {path}: gates sharing marker id {gate.marker_id} differ in marker size "
+                              "or offset")
+    return next(iter(track.dictionaries)), by_id
+
+
+class _Throttle:
+    """At most one message per key every period_s (wall clock, so it works under sim time)."""
+
+    def __init__(self, period_s: float = 5.0) -> None:
+        self.period_s = period_s
+        self._last: dict[str, float] = {}
+
+    def __call__(self, key: str) -> bool:
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self.period_s:
+            self._last[key] = now
+            return True
+        return False
+
+
+def _pose(gate: GateDetection) -> Pose:
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in gate.position_m)
+    q = gate.quaternion_xyzw()
+    pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = (float(v) for v in q)
+    return pose
+
+
+class GateDetectorNode(Node):
+    def __init__(self) -> None:
+        super().__init__("gate_detector")
+        p = self.declare_parameter
+        p("dictionary", "DICT_4X4_50")
+        p("marker_size_m", 0.08)
+        p("marker_offset_m", [0.19, -0.19])
+        p("selection", "nearest")
+        p("expected_id", -1)
+        p("track", "")
+        p("camera_file", "")
+        p("tracking", True)
+        p("search_scale", 0.5)
+        p("rescan_period", 10)
+        p("roi_margin", 0.6)
+        p("thresh_win", 7)
+        p("upright_prior", True)
+        p("stats_period_s", 10.0)
+        self._throttle = _Throttle()
+        self.config = self._config_from_parameters()     # raises ConfigError: main() exits non-zero
+        self._fallback = self._load_fallback_calibration()
+        self._detector = GateDetector(self.config, self._fallback.camera_matrix, self._fallback.distortion)
+        self._intrinsics_source = "file"
+        self._camera_info: CameraInfo | None = None
+        self._detect_ms: deque[float] = deque(maxlen=1000)
+        self._last_stats = time.monotonic()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._pose_pub = self.create_publisher(PoseStamped, "gate_pose", qos_profile_sensor_data)
+        self._gates_pub = self.create_publisher(PoseArray, "gates", qos_profile_sensor_data)
+        self._debug_pub = self.create_publisher(Image, "debug_image", qos_profile_sensor_data)
+        # reliable: the runner's p50 needs every sample, and a reliable publisher also serves
+        # best-effort subscribers
+        self._ms_pub = self.create_publisher(Float64, "detect_ms", 10)
+        self.create_subscription(CameraInfo, "camera_info", self._on_camera_info, qos_profile_sensor_data)
+        self.create_subscription(Image, "image_raw", self._on_image, qos_profile_sensor_data)
+        self.get_logger().info(
+            f"gate_detector: {self.config.dictionary}, selection {self.config.selection}"
+            f"{' id %d' % self.config.expected_id if self.config.selection == 'expected_id' else ''}, "
+            f"{len(self.config.geometry_by_id) or 'any'} gate ids, tracking {self.config.tracking}")
+
+    # --- parameters ----------------------------------------------------------------------------
+    def _config_from_parameters(self) -> DetectorConfig:
+        g = lambda name: self.get_parameter(name).value  # noqa: E731
+        offset = list(g("marker_offset_m"))
+        if len(offset) != 2:
+            raise ConfigError(f"marker_offset_m must be [right, up] in m, got {offset}")
+        dictionary, by_id = g("dictionary"), {}
+        if g("track"):
+            dictionary, by_id = geometry_from_track(g("track"))
+        win = int(g("thresh_win"))
+        cfg = DetectorConfig(
+            dictionary=dictionary,
+            geometry=GateGeometry(float(g("marker_size_m")), (float(offset[0]), float(offset[1]))),
+            geometry_by_id=by_id, only_known_ids=bool(by_id),
+            selection=str(g("selection")), expected_id=int(g("expected_id")),
+            tracking=bool(g("tracking")), search_scale=float(g("search_scale")),
+            rescan_period=int(g("rescan_period")), roi_margin=float(g("roi_margin")),
+            thresh_win_min=win, thresh_win_max=win, upright_prior=bool(g("upright_prior")))
+        cfg.validate()
+        if float(g("stats_period_s")) <= 0:
+            raise ConfigError("stats_period_s must be positive")
+        return cfg
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        selection, expected_id = self.config.selection, self.config.expected_id
+        for param in params:
+            if param.name not in RUNTIME_PARAMS:
+                return SetParametersResult(successful=False,
+                                           reason=f"{param.name} is read-only at runtime (restart the node); "
+                                                  f"changeable: {', '.join(RUNTIME_PARAMS)}")
+            if param.name == "selection":
+                selection = param.value
+            else:
+                expected_id = param.value
+        if selection not in SELECTIONS or not isinstance(expected_id, int):
+            return SetParametersResult(successful=False, reason=f"selection must be one of {', '.join(SELECTIONS)} "
+                                                                "and expected_id an integer")
+        try:
+            self._detector.set_selection(selection, expected_id)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.config = self._detector.config
+        return SetParametersResult(successful=True)
+
+    def _load_fallback_calibration(self):
+        value = self.get_parameter("camera_file").value
+        path = resolve_param_path(value, "camera") if value else default_camera_file()
+        try:
+            return load_calibration(path)
+        except CalibrationError as exc:
+            raise ConfigError(f"camera_file: {exc}") from exc
+
+    # --- callbacks -----------------------------------------------------------------------------
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        self._camera_info = msg
+
+    def _update_intrinsics(self) -> None:
+        info = self._camera_info
+        k = np.asarray(info.k, dtype=float) if info is not None else np.zeros(9)
+        usable = k.size == 9 and np.all(np.isfinite(k)) and k[0] > 0 and k[4] > 0
+        if usable:
+            d = np.asarray(info.d, dtype=float) if len(info.d) else np.zeros(5)
+            if not np.all(np.isfinite(d)):
+                usable = False
+        if usable:
+            if self._intrinsics_source != "camera_info" or not np.array_equal(self._detector.camera_matrix.reshape(-1), k) \
+                    or not np.array_equal(self._detector.distortion, d):
+                self._detector.set_intrinsics(k.reshape(3, 3), d)
+                if self._intrinsics_source != "camera_info":
+                    self.get_logger().info("intrinsics from camera_info")
+                self._intrinsics_source = "camera_info"
+            return
+        if self._intrinsics_source != "file":
+            self._detector.set_intrinsics(self._fallback.camera_matrix, self._fallback.distortion)
+            self._intrinsics_source = "file"
+        if self._throttle("intrinsics"):
+            why = "no camera_info received" if info is None else "camera_info has no focal length (all zero)"
+            self.get_logger().warning(f"{why}: using the intrinsics of the camera file")
+
+    def _on_image(self, msg: Image) -> None:
+        try:
+            image = image_from_fields(msg.encoding, msg.width, msg.height, msg.step, msg.data)
+        except ImageError as exc:
+            if self._throttle("image:" + type(exc).__name__ + str(exc)[:24]):
+                self.get_logger().warning(f"skipping image: {exc}")
+            return
+        self._update_intrinsics()
+        result = self._detector.detect(image)
+        self._publish(msg, image, result)
+        self._detect_ms.append(result.detect_ms)
+        self.get_logger().debug(f"detect {result.detect_ms:.2f} ms ({result.mode}), {len(result.gates)} gates")
+        now = time.monotonic()
+        if now - self._last_stats >= float(self.get_parameter("stats_period_s").value) and self._detect_ms:
+            self._last_stats = now
+            self.get_logger().info(f"detect_ms p50 {statistics.median(self._detect_ms):.2f} "
+                                   f"max {max(self._detect_ms):.2f} over the last {len(self._detect_ms)} frames")
+
+    def _publish(self, msg: Image, image: np.ndarray, result: DetectionResult) -> None:
+        frame_id = msg.header.frame_id or CAMERA_FRAME
+        if result.chosen is not None:
+            out = PoseStamped()
+            out.header.stamp = msg.header.stamp
+            out.header.frame_id = frame_id
+            out.pose = _pose(result.chosen)
+            self._pose_pub.publish(out)
+        arr = PoseArray()
+        arr.header.stamp = msg.header.stamp
+        arr.header.frame_id = frame_id
+        arr.poses = [_pose(g) for g in result.gates]
+        self._gates_pub.publish(arr)
+        self._ms_pub.publish(Float64(data=float(result.detect_ms)))
+        if self._debug_pub.get_subscription_count() > 0:
+            from .debug import draw_detections
+            annotated = draw_detections(image, result, self._detector.camera_matrix, self._detector.distortion)
+            dbg = Image()
+            dbg.header = msg.header
+            dbg.height, dbg.width = annotated.shape[:2]
+            dbg.encoding = "bgr8"
+            dbg.step = annotated.shape[1] * 3
+            dbg.data = annotated.tobytes()
+            self._debug_pub.publish(dbg)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = GateDetectorNode()
+        rclpy.spin(node)
+    except ConfigError as exc:
+        rclpy.logging.get_logger("gate_detector").fatal(f"invalid parameters: {exc}")
+        code = 2
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
