@@ -1,0 +1,63 @@
+# race_controller: the paper's two strategies (reference/paper-implementation.md) in SI.
+# rc -> SI: rc 100 = 1 m/s, 57.3 rc = 1 rad/s; mm -> m. The paper aimed at the marker (190 mm right,
+# -80 mm); we aim at the gate centre from gate_pose, so those offsets are 0 and not parameters.
+# Gains are m/s per m (1/s) or rad/s per rad. Values differing from the paper say why.
+/**:
+  ros__parameters:
+    strategy: drone_frame        # drone_frame | gate_frame; changeable at runtime
+    rate_hz: 30.0                # cmd_vel timer (also published on every new gate_pose)
+    gates_total: 0               # passes after which the strategy is done (0 = no limit; the runner sets it)
+    camera_pitch_rad: 0.0        # camera pitched down
+    camera_offset_m: 0.035       # camera ahead of base_link
+    drone_frame.alpha1_rad: 0.197396
+    drone_frame.yaw_gain: 5.235602
+    drone_frame.rotate_max_yaw_rate_radps: 0.69808
+    drone_frame.up_gain: 0.625
+    drone_frame.max_up_mps: 0.5
+    drone_frame.approach_speed_mps: 0.25
+    drone_frame.d2_m: 0.8
+    drone_frame.face_lateral_gain: 0.666667
+    drone_frame.face_max_lateral_mps: 0.3
+    drone_frame.face_forward_gain: 0.625
+    drone_frame.face_distance_m: 0.72
+    drone_frame.face_max_yaw_rate_radps: 0.69808
+    drone_frame.face_exit_sin: 0.1
+    drone_frame.slide_lateral_gain: 0.833333
+    drone_frame.slide_max_lateral_mps: 0.25
+    drone_frame.slide_forward_gain: 1.0
+    drone_frame.slide_distance_m: 0.7
+    drone_frame.slide_up_gain: 1.0
+    drone_frame.slide_back_sin: 0.2
+    drone_frame.slide_tolerance_lateral_m: 0.08
+    drone_frame.slide_tolerance_distance_m: 0.2
+    drone_frame.slide_tolerance_height_m: 0.08
+    drone_frame.through_speed_mps: 0.3
+    drone_frame.through_lateral_gain: 1.666667
+    drone_frame.through_max_lateral_mps: 0.25
+    drone_frame.through_up_gain: 0.0
+    drone_frame.through_correct_within_m: 1.0
+    drone_frame.through_yaw_gain: 0.0
+    drone_frame.t5_s: 4.0        # paper text 5 s (code 2 s): at 0.3 m/s, 5 s ends 0.8 m past the gate, where the next gate of three_gates is outside the 56 deg view; 4 s clears the gate by 0.5 m
+    drone_frame.hold_timeout_s: 0.5
+    drone_frame.lost_behaviour: hover
+    drone_frame.search_yaw_rate_radps: 0.35
+    gate_frame.d1_m: 0.9
+    gate_frame.delta2_m: 0.15
+    gate_frame.pivot_tolerance_m: 0.2
+    gate_frame.dt2_s: 0.3
+    gate_frame.t3_s: 2.0
+    gate_frame.lateral_gain: 0.714286
+    gate_frame.along_gain_far: 0.285714
+    gate_frame.along_gain_near: 2.0
+    gate_frame.pivot_max_speed_mps: 0.25
+    gate_frame.yaw_gain: 5.235602
+    gate_frame.max_yaw_rate_radps: 0.8726
+    gate_frame.up_gain: 1.0
+    gate_frame.max_up_mps: 0.5
+    gate_frame.at_gate_speed_mps: 0.3
+    gate_frame.at_gate_max_lateral_mps: 0.25
+    gate_frame.through_speed_mps: 0.3
+    gate_frame.gate_jump_m: 0.5
+    gate_frame.hold_timeout_s: 0.5
+    gate_frame.lost_behaviour: hover
+    gate_frame.search_yaw_rate_radps: 0.35
