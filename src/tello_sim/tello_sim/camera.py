@@ -1,0 +1,510 @@
+"""The simulator's camera: what the Tello's front camera would see of a track (no rclpy).
+
+How a frame is made (all steps are OpenCV primitives, so a frame costs milliseconds):
+1. An ideal pinhole image is painted on a canvas slightly larger than the sensor, far to near
+   (painter's algorithm): ceiling, walls and floor of a room around the track as textured
+   planes (cv2.warpPerspective of a prepared texture through the plane's homography, only over
+   the bounding box of the plane, masked by its projected polygon), then the gates far to near,
+   each as four solid bars and the ArUco marker on its white quiet-zone plate. Every polygon is
+   clipped against the near plane (and a wide frustum) first, so a plane partly behind the
+   camera never wraps around into the image.
+2. Lens distortion: the canvas is remapped into the sensor image through maps precomputed once
+   from the calibration (for each distorted sensor pixel, where its ray lands in the pinhole
+   canvas), so a point projected with cv2.projectPoints(K, D) appears exactly there.
+3. Motion blur: the image-space motion of the scene during the exposure (from velocity and yaw
+   rate) as a directional line blur; skipped when below a pixel.
+4. Lighting (brightness, colour cast, tone curve, vignetting) and sensor noise from a preset.
+Randomness (textures, noise) comes from one seeded generator: same seed and same calls, same
+images.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from tello_driver.calibration import CameraCalibration
+
+from .render_textures import (ceiling_texture, floor_texture, marker_plate_levels, plate_cells,
+                              wall_texture)
+from .track import Gate, Track
+
+
+@dataclass(frozen=True)
+class LightingPreset:
+    """How the scene is lit and how the sensor copes with it."""
+    name: str
+    brightness: float                           # overall gain on the albedo (1 = as textured)
+    colour_gain_bgr: tuple[float, float, float]  # colour cast, per channel
+    gamma: float                                # tone curve exponent (>1 darkens mid-tones)
+    black_level: float                          # DN added after the curve (haze, flare)
+    noise_sigma: float                          # DN, std of the Gaussian sensor noise
+    exposure_s: float                           # exposure time, sets the motion-blur length
+    vignetting: float                           # relative brightness loss in the image corners
+
+
+LIGHTING_PRESETS: dict[str, LightingPreset] = {
+    # bright, neutral-to-cool light; short exposure, little noise
+    "daylight": LightingPreset("daylight", brightness=1.0, colour_gain_bgr=(1.03, 1.0, 0.97),
+                               gamma=1.0, black_level=4.0, noise_sigma=2.0, exposure_s=0.006,
+                               vignetting=0.10),
+    # indoor lamps: dimmer and warmer; the sensor exposes longer and amplifies more (noisier)
+    "artificial": LightingPreset("artificial", brightness=0.62, colour_gain_bgr=(0.78, 0.95, 1.12),
+                                 gamma=1.1, black_level=6.0, noise_sigma=7.0, exposure_s=0.018,
+                                 vignetting=0.22),
+}
+
+# Optical axes expressed in the (camera-aligned) body frame: z_opt = x_body, x_opt = -y_body,
+# y_opt = -z_body.
+_BODY_FROM_OPTICAL = np.array([[0.0, 0.0, 1.0],
+                               [-1.0, 0.0, 0.0],
+                               [0.0, -1.0, 0.0]])
+
+NEAR_M = 0.03            # near clipping plane
+ROOM_MARGIN_M = 3.0      # walls this far beyond the outermost gate / start
+ROOM_HEIGHT_M = 3.0
+GATE_COLOUR_BGR = (20, 110, 245)     # orange
+PLATE_BACK_BGR = (200, 200, 200)     # back of the marker plate, seen from the exit side
+CANVAS_FILL_BGR = (40, 40, 40)       # only visible with the camera outside the room
+
+
+def _rot_x(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def world_to_optical(position: np.ndarray, yaw_rad: float, roll_rad: float = 0.0,
+                     pitch_rad: float = 0.0, camera_pitch_rad: float = 0.0,
+                     camera_offset_m: float = 0.035) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t) with X_opt = R @ X_world + t for a drone at `position` (base_link, world frame).
+
+    Attitude is REP 103 yaw-pitch-roll (R_world_body = Rz(yaw) Ry(pitch) Rx(roll)); positive
+    pitch is nose down, and the camera is pitched down by camera_pitch_rad about body y and
+    sits camera_offset_m ahead of base_link along body x.
+    """
+    r_world_body = _rot_z(yaw_rad) @ _rot_y(pitch_rad) @ _rot_x(roll_rad)
+    cam_position = np.asarray(position, float) + r_world_body @ np.array([camera_offset_m, 0.0, 0.0])
+    r_world_opt = r_world_body @ _rot_y(camera_pitch_rad) @ _BODY_FROM_OPTICAL
+    r = r_world_opt.T
+    return r, -r @ cam_position
+
+
+def gate_frame_in_world(gate: Gate) -> np.ndarray:
+    """Columns: gate x = right, y = up, z = -normal (out of the approach face)."""
+    return np.column_stack([gate.right, gate.up, -gate.normal])
+
+
+def gate_pose_in_optical(gate: Gate, position: np.ndarray, yaw_rad: float, roll_rad: float = 0.0,
+                         pitch_rad: float = 0.0, camera_pitch_rad: float = 0.0,
+                         camera_offset_m: float = 0.035) -> tuple[np.ndarray, np.ndarray]:
+    """Ground truth of `gate_pose`: (gate centre in the optical frame, R_gate_to_opt)."""
+    r, t = world_to_optical(position, yaw_rad, roll_rad, pitch_rad, camera_pitch_rad,
+                            camera_offset_m)
+    return r @ gate.position + t, r @ gate_frame_in_world(gate)
+
+
+@dataclass
+class _TexturedQuad:
+    """A planar rectangle: texture column u runs along axis_u, row v along axis_v from origin
+    (the texture's top-left corner). levels: mip levels, finest first."""
+    origin: np.ndarray
+    axis_u: np.ndarray
+    axis_v: np.ndarray
+    size_u_m: float
+    size_v_m: float
+    levels: list[np.ndarray]
+
+    def corners(self) -> np.ndarray:
+        u = self.axis_u * self.size_u_m
+        v = self.axis_v * self.size_v_m
+        return np.array([self.origin, self.origin + u, self.origin + u + v, self.origin + v])
+
+
+def _clip_polygon(points: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """Sutherland-Hodgman: keep the part of a convex polygon (N,3) with n.p + d >= 0 for each
+    plane row (nx, ny, nz, d)."""
+    poly = points
+    for plane in planes:
+        if len(poly) == 0:
+            break
+        dist = poly @ plane[:3] + plane[3]
+        if np.all(dist >= 0):
+            continue
+        out = []
+        n = len(poly)
+        for i in range(n):
+            a, b = poly[i], poly[(i + 1) % n]
+            da, db = dist[i], dist[(i + 1) % n]
+            if da >= 0:
+                out.append(a)
+            if (da >= 0) != (db >= 0):
+                out.append(a + (b - a) * (da / (da - db)))
+        poly = np.array(out) if out else np.zeros((0, 3))
+    return poly
+
+
+class CameraRenderer:
+    """Renders 720x960 (per calibration) BGR frames of a track as the Tello would see them."""
+
+    def __init__(self, track: Track, calibration: CameraCalibration, lighting: str = "daylight",
+                 seed: int = 0, camera_pitch_rad: float = 0.0, camera_offset_m: float = 0.035,
+                 motion_blur: bool = True, noise: bool = True) -> None:
+        if lighting not in LIGHTING_PRESETS:
+            raise ValueError(f"unknown lighting preset {lighting!r} "
+                             f"(known: {', '.join(LIGHTING_PRESETS)})")
+        if not calibration.is_valid():
+            raise ValueError("camera calibration is not valid (focal length, size or distortion)")
+        for name, value in (("camera_pitch_rad", camera_pitch_rad),
+                            ("camera_offset_m", camera_offset_m)):
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+        self.track = track
+        self.calibration = calibration
+        self.lighting = LIGHTING_PRESETS[lighting]
+        self.camera_pitch_rad = float(camera_pitch_rad)
+        self.camera_offset_m = float(camera_offset_m)
+        self.motion_blur = motion_blur
+        self.noise = noise
+        self.width, self.height = int(calibration.width), int(calibration.height)
+        self._rng = np.random.default_rng(seed)
+        self._build_distortion_maps()
+        self._build_scene()
+        self._build_photometry()
+
+    # ---- construction -------------------------------------------------------------------
+
+    def _build_distortion_maps(self) -> None:
+        """For each sensor pixel, the pinhole-canvas pixel its ray lands on (the inverse of the
+        lens distortion), found by iterative undistortion and checked by re-projection."""
+        k = np.asarray(self.calibration.camera_matrix, float)
+        d = np.asarray(self.calibration.distortion, float).reshape(-1)
+        w, h = self.width, self.height
+        us, vs = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+        pix = np.stack([us.ravel(), vs.ravel()], axis=1).reshape(-1, 1, 2)
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
+        norm = cv2.undistortPoints(pix, k, d, criteria=criteria).reshape(-1, 2)
+        # the iteration can fail to converge for strong distortion; check it did
+        rays = np.hstack([norm, np.ones((len(norm), 1))])
+        back, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), k, d)
+        self.distortion_residual_px = float(np.max(np.abs(back.reshape(-1, 2) - pix.reshape(-1, 2))))
+        if not self.distortion_residual_px < 0.05:
+            raise ValueError(f"lens distortion of the calibration cannot be inverted over the image "
+                             f"(re-projection error {self.distortion_residual_px:.3f} px)")
+        ideal_u = norm[:, 0] * k[0, 0] + k[0, 2]
+        ideal_v = norm[:, 1] * k[1, 1] + k[1, 2]
+        # canvas big enough for every pixel the sensor needs, plus a border for interpolation
+        pad_l = max(0, int(math.ceil(-ideal_u.min())) + 2)
+        pad_t = max(0, int(math.ceil(-ideal_v.min())) + 2)
+        pad_r = max(0, int(math.ceil(ideal_u.max() - (w - 1))) + 2)
+        pad_b = max(0, int(math.ceil(ideal_v.max() - (h - 1))) + 2)
+        self.canvas_size = (w + pad_l + pad_r, h + pad_t + pad_b)
+        self.canvas_k = k.copy()
+        self.canvas_k[0, 2] += pad_l
+        self.canvas_k[1, 2] += pad_t
+        map_x = (ideal_u + pad_l).reshape(h, w).astype(np.float32)
+        map_y = (ideal_v + pad_t).reshape(h, w).astype(np.float32)
+        self._map1, self._map2 = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
+        # clip planes (camera frame) : near, and a frustum a little wider than the canvas so
+        # projected coordinates stay bounded (fillConvexPoly works in fixed point)
+        cw, ch = self.canvas_size
+        fx, fy = self.canvas_k[0, 0], self.canvas_k[1, 1]
+        cx, cy = self.canvas_k[0, 2], self.canvas_k[1, 2]
+        m = 0.5  # extra fraction of the canvas
+        left, right = (cx + m * cw) / fx, (cw - cx + m * cw) / fx
+        top, bottom = (cy + m * ch) / fy, (ch - cy + m * ch) / fy
+        self._clip_planes = np.array([
+            [0.0, 0.0, 1.0, -NEAR_M],
+            [1.0, 0.0, left, 0.0],       # x >= -left * z
+            [-1.0, 0.0, right, 0.0],     # x <= right * z
+            [0.0, 1.0, top, 0.0],
+            [0.0, -1.0, bottom, 0.0],
+        ])
+
+    def _build_scene(self) -> None:
+        rng = self._rng
+        pts = np.array([g.position[:2] for g in self.track.gates] + [self.track.start_position[:2]])
+        lo = pts.min(axis=0) - ROOM_MARGIN_M
+        hi = pts.max(axis=0) + ROOM_MARGIN_M
+        self.room_min, self.room_max = lo, hi
+        size = hi - lo
+        # texture resolution: fine enough close up, bounded for huge tracks
+        floor_res = max(0.01, float(size.max()) / 4096)
+        wall_res = max(0.02, float(size.max()) / 4096)
+        z_top = ROOM_HEIGHT_M
+        x0, y0 = lo
+        x1, y1 = hi
+        ex, ey, ez = np.eye(3)
+        quads: list[_TexturedQuad] = []
+        # floor: texture top-left at (x0, y1) so columns run +x and rows run -y (seen from above)
+        quads.append(_TexturedQuad(np.array([x0, y1, 0.0]), ex, -ey, size[0], size[1],
+                                   [floor_texture(rng, (size[0], size[1]), floor_res)]))
+        quads.append(_TexturedQuad(np.array([x0, y0, z_top]), ex, ey, size[0], size[1],
+                                   [ceiling_texture(rng, (size[0], size[1]), wall_res)]))
+        # four walls, textures seen from inside, row 0 at the top
+        walls = [
+            (np.array([x1, y1, z_top]), -ey, size[1]),   # far wall (x = x1), seen looking +x
+            (np.array([x0, y0, z_top]), ey, size[1]),    # back wall (x = x0)
+            (np.array([x0, y1, z_top]), ex, size[0]),    # left wall (y = y1)
+            (np.array([x1, y0, z_top]), -ex, size[0]),   # right wall (y = y0)
+        ]
+        for origin, axis_u, length in walls:
+            quads.append(_TexturedQuad(origin, axis_u, -ez, length, z_top,
+                                       [wall_texture(rng, length, z_top, wall_res)]))
+        self._room = quads
+        # gates: bars as solid quads in the gate plane, plate as a textured quad on the
+        # approach face (it sits in the gate plane and is painted after the bars)
+        plates: dict[tuple[str, int], list[np.ndarray]] = {}
+        self._gates = []
+        for gate in self.track.gates:
+            key = (gate.marker_dictionary, gate.marker_id)
+            if key not in plates:
+                plates[key] = marker_plate_levels(*key)
+            h = gate.outer_size / 2.0
+            bw = gate.bar_width
+            r, u = gate.right, gate.up
+            c = gate.position
+
+            def rect(r0: float, r1: float, u0: float, u1: float) -> np.ndarray:
+                return np.array([c + r0 * r + u0 * u, c + r1 * r + u0 * u,
+                                 c + r1 * r + u1 * u, c + r0 * r + u1 * u])
+            bars = [rect(-h, h, h - bw, h), rect(-h, h, -h, -h + bw),
+                    rect(-h, -h + bw, -h + bw, h - bw), rect(h - bw, h, -h + bw, h - bw)]
+            plate_m = gate.marker_size * plate_cells(gate.marker_dictionary) / (
+                plate_cells(gate.marker_dictionary) - 2)
+            origin = gate.marker_center - r * plate_m / 2 + u * plate_m / 2
+            plate = _TexturedQuad(origin, r, -u, plate_m, plate_m, plates[key])
+            self._gates.append((gate, bars, plate))
+
+    def _build_photometry(self) -> None:
+        p = self.lighting
+        x = np.arange(256, dtype=np.float64) / 255.0
+        lut = np.empty((256, 1, 3), np.uint8)
+        for ch in range(3):
+            y = 255.0 * p.brightness * p.colour_gain_bgr[ch] * np.power(x, p.gamma) + p.black_level
+            lut[:, 0, ch] = np.clip(np.round(y), 0, 255).astype(np.uint8)
+        self._lut = lut
+        w, h = self.width, self.height
+        k = self.calibration.camera_matrix
+        us, vs = np.meshgrid((np.arange(w) - k[0, 2]) / k[0, 0], (np.arange(h) - k[1, 2]) / k[1, 1])
+        r2 = us ** 2 + vs ** 2
+        r2_corner = float(r2.max())
+        vig = 1.0 - p.vignetting * (r2 / r2_corner)
+        self._vignette = np.repeat(np.round(vig * 255.0).astype(np.uint8)[..., None], 3, axis=2)
+        # a small bank of noise fields, cropped at a random offset each frame: independent-looking
+        # noise per frame for the price of an addition
+        self._noise_pad = 32
+        if self.noise and p.noise_sigma > 0:
+            self._noise_bank = [
+                np.round(self._rng.standard_normal((h + self._noise_pad, w + self._noise_pad, 3),
+                                                   dtype=np.float32) * p.noise_sigma).astype(np.int16)
+                for _ in range(3)]
+        else:
+            self._noise_bank = []
+
+    # ---- rendering ---------------------------------------------------------------------
+
+    def render(self, position: np.ndarray, yaw_rad: float, roll_rad: float = 0.0,
+               pitch_rad: float = 0.0, velocity_world: np.ndarray = np.zeros(3),
+               yaw_rate_radps: float = 0.0) -> np.ndarray:
+        """The camera image (height x width x 3 uint8 BGR, lens distortion applied) of a drone
+        with base_link at `position` (world, m) and attitude yaw/roll/pitch, moving with
+        velocity_world (m/s) and yaw_rate_radps during the exposure."""
+        position = np.asarray(position, dtype=float).reshape(-1)
+        velocity = np.asarray(velocity_world, dtype=float).reshape(-1)
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise ValueError(f"position must be 3 finite numbers, got {position!r}")
+        if velocity.shape != (3,) or not np.all(np.isfinite(velocity)):
+            raise ValueError(f"velocity_world must be 3 finite numbers, got {velocity!r}")
+        for name, value in (("yaw_rad", yaw_rad), ("roll_rad", roll_rad), ("pitch_rad", pitch_rad),
+                            ("yaw_rate_radps", yaw_rate_radps)):
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+        r, t = world_to_optical(position, yaw_rad, roll_rad, pitch_rad, self.camera_pitch_rad,
+                                self.camera_offset_m)
+        cw, ch = self.canvas_size
+        canvas = np.empty((ch, cw, 3), np.uint8)
+        canvas[:] = CANVAS_FILL_BGR
+        for quad in self._room:
+            self._draw_textured(canvas, quad, r, t)
+        cam_world = -r.T @ t
+        order = sorted(self._gates, key=lambda g: -float(np.linalg.norm(g[0].position - cam_world)))
+        for gate, bars, plate in order:
+            for bar in bars:
+                self._draw_solid(canvas, bar, r, t, GATE_COLOUR_BGR)
+            if (cam_world - gate.marker_center) @ gate.normal < 0:   # on the approach side
+                self._draw_textured(canvas, plate, r, t, antialias=True)
+            else:
+                self._draw_solid(canvas, plate.corners(), r, t, PLATE_BACK_BGR)
+        image = cv2.remap(canvas, self._map1, self._map2, cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
+        if self.motion_blur:
+            blur = self.blur_vector_px(position, yaw_rad, roll_rad, pitch_rad, velocity,
+                                       yaw_rate_radps)
+            image = _directional_blur(image, blur)
+        image = cv2.LUT(image, self._lut)
+        image = cv2.multiply(image, self._vignette, scale=1.0 / 255.0)
+        if self._noise_bank:
+            i = int(self._rng.integers(len(self._noise_bank)))
+            oy, ox = (int(v) for v in self._rng.integers(0, self._noise_pad + 1, 2))
+            noise = self._noise_bank[i][oy:oy + self.height, ox:ox + self.width]
+            image = cv2.add(image, noise, dtype=cv2.CV_8U)
+        return image
+
+    def blur_vector_px(self, position: np.ndarray, yaw_rad: float, roll_rad: float,
+                       pitch_rad: float, velocity_world: np.ndarray, yaw_rate_radps: float
+                       ) -> np.ndarray:
+        """Image-space motion (du, dv) in px during the exposure of the scene point at the image
+        centre, at the depth of the nearest gate in view (what the detector cares about) or 3 m."""
+        exposure = self.lighting.exposure_s
+        if exposure <= 0:
+            return np.zeros(2)
+        r, t = world_to_optical(position, yaw_rad, roll_rad, pitch_rad, self.camera_pitch_rad,
+                                self.camera_offset_m)
+        depth = 3.0
+        for gate in self.track.gates:
+            p = r @ gate.position + t
+            if p[2] > 0.2 and abs(p[0]) < 0.6 * p[2] and abs(p[1]) < 0.5 * p[2]:
+                depth = min(depth, float(p[2]))
+        depth = max(depth, 0.3)
+        point = r.T @ (np.array([0.0, 0.0, depth]) - t)
+        half = 0.5 * exposure
+        ends = []
+        for sign in (-1.0, 1.0):
+            rs, ts = world_to_optical(position + sign * half * np.asarray(velocity_world, float),
+                                      yaw_rad + sign * half * yaw_rate_radps, roll_rad, pitch_rad,
+                                      self.camera_pitch_rad, self.camera_offset_m)
+            q = rs @ point + ts
+            ends.append(np.array([self.canvas_k[0, 0] * q[0] / q[2], self.canvas_k[1, 1] * q[1] / q[2]]))
+        return ends[1] - ends[0]
+
+    def _project(self, cam_points: np.ndarray) -> np.ndarray:
+        k = self.canvas_k
+        return np.stack([k[0, 0] * cam_points[:, 0] / cam_points[:, 2] + k[0, 2],
+                         k[1, 1] * cam_points[:, 1] / cam_points[:, 2] + k[1, 2]], axis=1)
+
+    def _clip_project(self, world_points: np.ndarray, r: np.ndarray, t: np.ndarray
+                      ) -> np.ndarray | None:
+        cam = world_points @ r.T + t
+        poly = _clip_polygon(cam, self._clip_planes)
+        if len(poly) < 3:
+            return None
+        return self._project(poly)
+
+    def _draw_solid(self, canvas: np.ndarray, corners: np.ndarray, r: np.ndarray, t: np.ndarray,
+                    colour: tuple[int, int, int]) -> None:
+        pix = self._clip_project(corners, r, t)
+        if pix is None:
+            return
+        cv2.fillConvexPoly(canvas, np.round(pix * 16).astype(np.int32), colour, cv2.LINE_AA, 4)
+
+    def _draw_textured(self, canvas: np.ndarray, quad: _TexturedQuad, r: np.ndarray,
+                       t: np.ndarray, antialias: bool = False) -> None:
+        """Paint a textured quad. antialias (for markers): pick the mip level and supersample so
+        edges get coverage-weighted values, which keeps sub-pixel corner positions exact (plain
+        bilinear sampling of a minified texture snaps edges to whole pixels)."""
+        corners = quad.corners()
+        pix = self._clip_project(corners, r, t)
+        if pix is None:
+            return
+        cw, ch = self.canvas_size
+        x0 = max(0, int(math.floor(pix[:, 0].min())))
+        y0 = max(0, int(math.floor(pix[:, 1].min())))
+        x1 = min(cw, int(math.ceil(pix[:, 0].max())) + 1)
+        y1 = min(ch, int(math.ceil(pix[:, 1].max())) + 1)
+        if x1 <= x0 or y1 <= y0:
+            return
+        w, h = x1 - x0, y1 - y0
+        ss = 1
+        texture = quad.levels[0]
+        if antialias:
+            ss = 4 if max(w, h) < 100 else 2
+            cam = corners @ r.T + t
+            if np.all(cam[:, 2] > NEAR_M):
+                full = self._project(cam)
+                edge = max(float(np.linalg.norm(full[i] - full[(i + 1) % 4])) for i in range(4))
+                # finest level that is magnified on the supersampled grid (<= 1 texel per sample)
+                texture = quad.levels[-1]
+                for level in quad.levels:
+                    if level.shape[1] <= edge * ss:
+                        texture = level
+                        break
+        th, tw = texture.shape[:2]
+        su, sv = quad.size_u_m / tw, quad.size_v_m / th
+        # texel (s, v) centre sits at origin + axis_u * (s + 0.5) * su + axis_v * (v + 0.5) * sv
+        a = quad.axis_u * su
+        b = quad.axis_v * sv
+        o = quad.origin + 0.5 * (a + b)
+        plane = np.column_stack([r @ a, r @ b, r @ o + t])
+        # canvas pixel (x, y) -> supersampled ROI pixel ((x - x0 + 0.5) * ss - 0.5, ...)
+        to_roi = np.array([[ss, 0.0, (0.5 - x0) * ss - 0.5], [0.0, ss, (0.5 - y0) * ss - 0.5],
+                           [0.0, 0.0, 1.0]])
+        hom = to_roi @ self.canvas_k @ plane
+        if abs(np.linalg.det(hom)) < 1e-12 * np.abs(hom).max() ** 3:
+            return   # plane seen edge-on
+        warped = cv2.warpPerspective(texture, hom, (w * ss, h * ss), flags=cv2.INTER_LINEAR,
+                                     borderMode=cv2.BORDER_REPLICATE)
+        mask = np.zeros((h * ss, w * ss), np.uint8)
+        local = (pix - [x0, y0] + 0.5) * ss - 0.5
+        cv2.fillConvexPoly(mask, np.round(local * 16).astype(np.int32), 255, cv2.LINE_8, 4)
+        roi = canvas[y0:y1, x0:x1]
+        if ss == 1:
+            cv2.copyTo(warped, mask, roi)   # writes into the canvas view
+            return
+        warped = cv2.resize(warped, (w, h), interpolation=cv2.INTER_AREA)
+        alpha = cv2.resize(mask, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)[..., None]
+        blend = roi.astype(np.float32) + (warped.astype(np.float32) - roi) * (alpha / 255.0)
+        roi[:] = np.round(blend).astype(np.uint8)
+
+
+def _line_kernel(dx: float, dy: float) -> np.ndarray:
+    """Normalised kernel of a line segment (dx, dy) px, centred, bilinear splats."""
+    half = int(math.ceil(max(abs(dx), abs(dy)) / 2)) + 1
+    k = np.zeros((2 * half + 1, 2 * half + 1), np.float32)
+    n = max(2, int(math.ceil(math.hypot(dx, dy) * 2)) + 1)
+    for s in np.linspace(-0.5, 0.5, n):
+        x, y = half + s * dx, half + s * dy
+        ix, iy = int(math.floor(x)), int(math.floor(y))
+        fx, fy = x - ix, y - iy
+        k[iy, ix] += (1 - fx) * (1 - fy)
+        k[iy, ix + 1] += fx * (1 - fy)
+        k[iy + 1, ix] += (1 - fx) * fy
+        k[iy + 1, ix + 1] += fx * fy
+    return k / k.sum()
+
+
+def _directional_blur(image: np.ndarray, motion_px: np.ndarray) -> np.ndarray:
+    """Blur along the motion vector; the cheapest exact-enough way for its length and angle."""
+    dx, dy = float(motion_px[0]), float(motion_px[1])
+    length = math.hypot(dx, dy)
+    if length < 1.0:
+        return image
+    n = int(round(length))
+    if abs(dy) <= 0.08 * length:            # (near) horizontal: box filter, O(1) per pixel
+        return cv2.blur(image, (n, 1))
+    if abs(dx) <= 0.08 * length:
+        return cv2.blur(image, (1, n))
+    if length <= 9.0:                       # short oblique: small direct-convolution kernel
+        return cv2.filter2D(image, -1, _line_kernel(dx, dy), borderType=cv2.BORDER_REFLECT)
+    # long oblique: rotate the motion onto the x axis, box-blur, rotate back
+    h, w = image.shape[:2]
+    angle = math.degrees(math.atan2(dy, dx))
+    diag = int(math.ceil(math.hypot(w, h))) + 2
+    rot = cv2.getRotationMatrix2D((w / 2, h / 2), angle, 1.0)
+    rot[:, 2] += (diag / 2 - w / 2, diag / 2 - h / 2)
+    big = cv2.warpAffine(image, rot, (diag, diag), flags=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REFLECT)
+    big = cv2.blur(big, (n, 1))
+    return cv2.warpAffine(big, rot, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_REFLECT)
