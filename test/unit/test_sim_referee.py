@@ -173,3 +173,14 @@ def test_pure_disc_guard_misses_a_bar_just_above_it():
 def test_bad_referee_parameters_are_rejected(bad):
     with pytest.raises(ValueError, match=list(bad)[0]):
         Referee(make_track(gate(0, 2.0)), **bad)
+
+
+def test_marker_plate_in_the_corner_is_an_obstacle():
+    ref = Referee(make_track(gate(0, 2.0)))
+    # low right: clear of the bars (0.08 + 0.09 < 0.2) but the guard reaches the marker plate
+    events = fly_line(ref, [0, -0.08, 0.88], [4, -0.08, 0.88])
+    assert types(events) == ["collision", "gate_passed", "finished"]
+    assert events[0]["bars"] == ["marker_plate"] and events[1]["collision"] is True
+    # the mirrored line (low left) is clean
+    ref = Referee(make_track(gate(0, 2.0)))
+    assert types(fly_line(ref, [0, 0.08, 0.88], [4, 0.08, 0.88])) == ["gate_passed", "finished"]

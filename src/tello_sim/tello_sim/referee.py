@@ -5,7 +5,7 @@ Rules (DESIGN.md, conventions):
   the exit side, the crossing point inside the opening (|right|, |up| < inner_half). A gate
   crossed out of order, backwards or outside its opening does not count;
 - a collision is the guard (radius guard_radius_m around the drone centre) touching a bar of a
-  gate frame; one event per contact episode per gate. The guard is a short vertical cylinder
+  gate frame or the marker's plate in its corner; one event per contact episode per gate. The guard is a short vertical cylinder
   (a horizontal disc of radius guard_radius_m thickened by +-guard_half_height_m, the Tello's
   ~4 cm body; 0 gives the pure disc) and the bars are boxes bar_width wide and bar_depth_m deep
   centred on the gate plane. Gates are yawed about the vertical only, so both stay axis-aligned
@@ -28,11 +28,23 @@ from .track import Gate, Track
 _POWERED = ("taking_off", "flying", "landing")
 
 
+def marker_plate_half_m(gate: Gate) -> float:
+    """Half the side of the marker's white plate: the marker plus a one-cell quiet zone on each
+    side, as the camera renders it (a marker of n bits is n + 2 cells with its black border)."""
+    import cv2
+    bits = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, gate.marker_dictionary)).markerSize
+    return gate.marker_size * (bits + 4) / (bits + 2) / 2.0
+
+
 def _bars(gate: Gate) -> dict[str, tuple[float, float, float, float]]:
-    """Each bar as (right_min, right_max, up_min, up_max) in the gate frame."""
+    """Each solid part of the frame as (right_min, right_max, up_min, up_max) in the gate frame:
+    the four bars and the marker plate, which sticks into the opening's corner."""
     h, w = gate.outer_size / 2.0, gate.bar_width
+    mr, mu = gate.marker_offset
+    p = marker_plate_half_m(gate)
     return {"left": (-h, -h + w, -h, h), "right": (h - w, h, -h, h),
-            "bottom": (-h, h, -h, -h + w), "top": (-h, h, h - w, h)}
+            "bottom": (-h, h, -h, -h + w), "top": (-h, h, h - w, h),
+            "marker_plate": (mr - p, mr + p, mu - p, mu + p)}
 
 
 def guard_touches_bar(along: float, right: float, up: float, bar: tuple[float, float, float, float],

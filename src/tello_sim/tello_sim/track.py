@@ -119,27 +119,32 @@ def _gate(entry: Any, defaults: dict, index: int, path: Path) -> Gate:
     for key in GATE_ENTRY_KEYS:
         if key not in merged:
             raise _fail(path, f"{where}.{key}", "is missing (and has no default under 'gate')")
+
+    def at(key: str) -> str:
+        # name the key where the value is written: the gate entry, or the 'gate' defaults
+        return f"{where}.{key}" if key in entry else f"gate.{key}"
+
     marker_id = merged["marker_id"]
     if isinstance(marker_id, bool) or not isinstance(marker_id, int) or marker_id < 0:
-        raise _fail(path, f"{where}.marker_id", f"must be a non-negative integer, got {marker_id!r}")
+        raise _fail(path, at("marker_id"), f"must be a non-negative integer, got {marker_id!r}")
     dictionary = merged["marker_dictionary"]
     size = _dictionary_size(dictionary) if isinstance(dictionary, str) else None
     if size is None:
-        raise _fail(path, f"{where}.marker_dictionary", f"is not a cv2.aruco dictionary: {dictionary!r}")
+        raise _fail(path, at("marker_dictionary"), f"is not a cv2.aruco dictionary: {dictionary!r}")
     if marker_id >= size:
-        raise _fail(path, f"{where}.marker_id", f"{marker_id} is not in {dictionary} (ids 0-{size - 1})")
-    outer = _number(merged["outer_size"], path, f"{where}.outer_size", positive=True)
-    bar = _number(merged["bar_width"], path, f"{where}.bar_width", positive=True)
+        raise _fail(path, at("marker_id"), f"{marker_id} is not in {dictionary} (ids 0-{size - 1})")
+    outer = _number(merged["outer_size"], path, at("outer_size"), positive=True)
+    bar = _number(merged["bar_width"], path, at("bar_width"), positive=True)
     if 2 * bar >= outer:
-        raise _fail(path, f"{where}.bar_width", f"{bar} leaves no opening in a {outer} m gate")
-    marker = _number(merged["marker_size"], path, f"{where}.marker_size", positive=True)
-    offset = _vector(merged["marker_offset"], 2, path, f"{where}.marker_offset")
+        raise _fail(path, at("bar_width"), f"{bar} leaves no opening in a {outer} m gate")
+    marker = _number(merged["marker_size"], path, at("marker_size"), positive=True)
+    offset = _vector(merged["marker_offset"], 2, path, at("marker_offset"))
     if np.any(np.abs(offset) + marker / 2 > outer / 2 + 1e-9):
-        raise _fail(path, f"{where}.marker_offset", f"{offset.tolist()} puts the marker outside the gate")
-    position = _vector(merged["position"], 3, path, f"{where}.position")
+        raise _fail(path, at("marker_offset"), f"{offset.tolist()} puts the marker outside the gate")
+    position = _vector(merged["position"], 3, path, at("position"))
     if position[2] - outer / 2 < 0:
-        raise _fail(path, f"{where}.position", f"puts the gate below the floor (z={position[2]})")
-    yaw = _number(merged["yaw_deg"], path, f"{where}.yaw_deg")
+        raise _fail(path, at("position"), f"puts the gate below the floor (z={position[2]})")
+    yaw = _number(merged["yaw_deg"], path, at("yaw_deg"))
     return Gate(index=index, marker_id=int(marker_id), position=position, yaw_rad=math.radians(yaw),
                 outer_size=outer, bar_width=bar, marker_size=marker, marker_dictionary=dictionary,
                 marker_offset=(float(offset[0]), float(offset[1])))
