@@ -1,0 +1,284 @@
+"""The `tello_driver` node: ROS wiring around tello_driver.session (all protocol logic is there).
+
+Topics (relative, so a namespace per drone): image_raw + camera_info (sensor data QoS, same stamp,
+stamped when the frame was decoded), battery, imu, altitude, state_raw (reliable); cmd_vel in.
+Services: takeoff, land, emergency (std_srvs/Trigger). Parameters: params/tello_driver.yaml.
+
+Threads: the session's own threads do the UDP work (rc stream + watchdog, state, video,
+connection/keep-alive/failsafes), so a 20 s takeoff service call blocks nothing that matters;
+services still run in a reentrant group on a MultiThreadedExecutor so `land` and `emergency`
+are served while `takeoff` waits for its reply.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+
+import rclpy
+from geometry_msgs.msg import Twist
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import BatteryState, CameraInfo, Image, Imu, Range
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from .calibration import CalibrationError, load_calibration
+from .paths import default_camera_file, resolve_param_path
+from .rc_mapping import RcMapping
+from .ros_msgs import CAMERA_FRAME, bgr_image_msg, camera_info_msg
+from .sdk import CommandConfig, RcStreamConfig
+from .session import SessionConfig, TelloSession
+from .state import StateSample
+from .video import DecodedFrame
+
+G = 9.80665
+
+#: name -> (default, description). Every one is read-only at runtime: they open sockets and
+#: start threads, so a change needs a restart (rclpy rejects the change and says so).
+PARAMETERS: dict[str, tuple[object, str]] = {
+    "drone_ip": ("192.168.10.1", "the Tello's address; datagrams from any other are ignored"),
+    "command_port": (8889, "the Tello's command port"),
+    "local_ip": ("0.0.0.0", "local bind address of all three sockets"),
+    "local_command_port": (0, "local command port, 0 = any free port"),
+    "state_port": (8890, "local port the Tello pushes its state string to"),
+    "video_port": (11111, "local port the Tello streams H.264 to"),
+    "video": (True, "send streamon and publish image_raw"),
+    "camera_file": ("", "camera calibration YAML; empty = params/camera/tello_960x720.yaml"),
+    "frame_id": (CAMERA_FRAME, "frame_id of image_raw and camera_info"),
+    "body_frame_id": ("base_link", "frame_id of imu and altitude"),
+    "rc_rate_hz": (30.0, "rate of `rc a b c d` while flying (>= 20)"),
+    "cmd_vel_timeout_s": (0.25, "no cmd_vel this long -> rc 0 0 0 0 (hover)"),
+    "controller_timeout_s": (5.0, "no cmd_vel this long while flying -> land; 0 = off"),
+    "low_battery_pct": (10, "battery at or below this while flying -> land; 0 = off"),
+    "keepalive_period_s": (5.0, "period of the `battery?` keep-alive (< 15 s auto-land)"),
+    "connect_retry_s": (1.0, "period of `command` while the drone is missing"),
+    "connect_timeout_s": (0.5, "reply timeout of each connect attempt"),
+    "reply_timeout_s": (3.0, "reply timeout of ordinary commands"),
+    "command_retries": (2, "extra attempts of a command after a timeout"),
+    "command_interval_s": (0.1, "minimum spacing of commands (the SDK needs >= 0.1 s)"),
+    "takeoff_timeout_s": (20.0, "how long takeoff waits for its reply"),
+    "land_timeout_s": (15.0, "how long land waits for its reply"),
+    "rc_per_mps": (100.0, "rc units per m/s (DESIGN.md mapping)"),
+    "rc_per_radps": (57.3, "rc units per rad/s (DESIGN.md mapping)"),
+}
+
+
+class ConfigError(ValueError):
+    pass
+
+
+class TelloDriverNode(Node):
+    def __init__(self) -> None:
+        super().__init__("tello_driver")
+        for name, (default, text) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True, dynamic_typing=True))
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.config, self.calibration = self._build_config(p)
+        self.frame_id = str(p["frame_id"])
+        self.body_frame_id = str(p["body_frame_id"])
+
+        self.image_pub = self.create_publisher(Image, "image_raw", qos_profile_sensor_data)
+        self.info_pub = self.create_publisher(CameraInfo, "camera_info", qos_profile_sensor_data)
+        reliable = QoSProfile(depth=10)
+        self.battery_pub = self.create_publisher(BatteryState, "battery", reliable)
+        self.imu_pub = self.create_publisher(Imu, "imu", reliable)
+        self.altitude_pub = self.create_publisher(Range, "altitude", reliable)
+        self.state_pub = self.create_publisher(String, "state_raw", reliable)
+        self._bad_cmd_vel = 0
+        group = ReentrantCallbackGroup()
+        self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, QoSProfile(depth=1),
+                                 callback_group=group)
+        self.create_service(Trigger, "takeoff", self._srv_takeoff, callback_group=group)
+        self.create_service(Trigger, "land", self._srv_land, callback_group=group)
+        self.create_service(Trigger, "emergency", self._srv_emergency, callback_group=group)
+
+        self.session = TelloSession(self.config, on_frame=self._on_frame, on_state=self._on_state,
+                                    log=_RosLog(self))
+        c = self.config.command
+        self.get_logger().info(
+            f"tello_driver: drone {c.drone_ip}:{c.command_port}, local {c.local_ip} "
+            f"(command {self.session.commander.local_address[1]}, state {self.config.state_port}, "
+            f"video {self.config.video_port}), rc {self.config.rc.rate_hz:g} Hz, hover after "
+            f"{self.config.rc.cmd_timeout_s:g} s without cmd_vel")
+
+    def _build_config(self, p: dict):
+        try:
+            int_keys = ("command_port", "local_command_port", "state_port", "video_port",
+                        "command_retries", "low_battery_pct")
+            for key in int_keys:
+                if not isinstance(p[key], int) or isinstance(p[key], bool):
+                    raise ConfigError(f"parameter {key} must be an integer, got {p[key]!r}")
+            if float(p["rc_rate_hz"]) < 20.0:
+                raise ConfigError(f"parameter rc_rate_hz must be >= 20 (smooth control, keep-alive), "
+                                  f"got {p['rc_rate_hz']}")
+            command = CommandConfig(
+                drone_ip=str(p["drone_ip"]), command_port=p["command_port"],
+                local_ip=str(p["local_ip"]), local_command_port=p["local_command_port"],
+                command_interval_s=float(p["command_interval_s"]),
+                reply_timeout_s=float(p["reply_timeout_s"]), retries=p["command_retries"])
+            _check_ipv4("drone_ip", command.drone_ip)
+            _check_ipv4("local_ip", command.local_ip)
+            config = SessionConfig(
+                command=command, state_port=p["state_port"], video_port=p["video_port"],
+                video=bool(p["video"]),
+                rc=RcStreamConfig(rate_hz=float(p["rc_rate_hz"]), cmd_timeout_s=float(p["cmd_vel_timeout_s"])),
+                rc_mapping=RcMapping(float(p["rc_per_mps"]), float(p["rc_per_radps"])),
+                connect_retry_s=float(p["connect_retry_s"]), connect_timeout_s=float(p["connect_timeout_s"]),
+                keepalive_period_s=float(p["keepalive_period_s"]),
+                takeoff_timeout_s=float(p["takeoff_timeout_s"]), land_timeout_s=float(p["land_timeout_s"]),
+                controller_timeout_s=float(p["controller_timeout_s"]), low_battery_pct=p["low_battery_pct"])
+            camera_file = str(p["camera_file"])
+            path = resolve_param_path(camera_file, "camera") if camera_file else default_camera_file()
+            calibration = load_calibration(path)
+        except (ValueError, TypeError, CalibrationError, FileNotFoundError) as exc:
+            raise ConfigError(str(exc)) from exc
+        return config, calibration
+
+    # ---- callbacks -------------------------------------------------------------------------
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        if not self.session.set_velocity(msg.linear.x, msg.linear.y, msg.linear.z, msg.angular.z):
+            self._bad_cmd_vel += 1
+            self.get_logger().warning(f"cmd_vel with NaN/inf dropped ({self._bad_cmd_vel} so far)",
+                                      throttle_duration_sec=2.0)
+
+    def _on_frame(self, frame: DecodedFrame) -> None:
+        stamp = self.get_clock().now().to_msg()
+        self.image_pub.publish(bgr_image_msg(frame.image, stamp, self.frame_id))
+        self.info_pub.publish(camera_info_msg(self.calibration, stamp, self.frame_id))
+
+    def _on_state(self, sample: StateSample) -> None:
+        s = sample.state
+        stamp = self.get_clock().now().to_msg()
+        self.state_pub.publish(String(data=sample.raw))
+
+        battery = BatteryState()
+        battery.header.stamp = stamp
+        battery.header.frame_id = self.body_frame_id
+        battery.percentage = max(0.0, min(1.0, s.battery_pct / 100.0))
+        battery.voltage = math.nan
+        battery.temperature = (s.temp_low_c + s.temp_high_c) / 2.0
+        battery.present = True
+        battery.power_supply_technology = BatteryState.POWER_SUPPLY_TECHNOLOGY_LIPO
+        self.battery_pub.publish(battery)
+
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.header.frame_id = self.body_frame_id
+        # Tello attitude: yaw +clockwise (like its rc d), pitch +nose up; REP 103 is z up, so
+        # both flip sign; roll (+right side down) is already REP 103's.
+        qx, qy, qz, qw = _quaternion(math.radians(s.roll_deg), -math.radians(s.pitch_deg),
+                                     -math.radians(s.yaw_deg))
+        imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = qx, qy, qz, qw
+        imu.orientation_covariance[0] = imu.orientation_covariance[4] = imu.orientation_covariance[8] = math.radians(1.0) ** 2
+        imu.angular_velocity_covariance[0] = -1.0   # not reported by the SDK
+        # agx..agz in 0.001 g on forward/right/down axes (agz ~ -1000 at rest) -> REP 103 m/s^2
+        imu.linear_acceleration.x = s.agx_mg * 1e-3 * G
+        imu.linear_acceleration.y = -s.agy_mg * 1e-3 * G
+        imu.linear_acceleration.z = -s.agz_mg * 1e-3 * G
+        self.imu_pub.publish(imu)
+
+        rng = Range()
+        rng.header.stamp = stamp
+        rng.header.frame_id = self.body_frame_id
+        rng.radiation_type = Range.INFRARED
+        rng.field_of_view = 0.1
+        rng.min_range = 0.1
+        rng.max_range = 8.0
+        rng.range = s.tof_cm / 100.0
+        self.altitude_pub.publish(rng)
+
+    def _srv_takeoff(self, _request, response):
+        result = self.session.takeoff()
+        response.success, response.message = result.success, result.message
+        (self.get_logger().info if result.success else self.get_logger().error)(f"takeoff: {result.message}")
+        return response
+
+    def _srv_land(self, _request, response):
+        result = self.session.land()
+        response.success, response.message = result.success, result.message
+        (self.get_logger().info if result.success else self.get_logger().error)(f"land: {result.message}")
+        return response
+
+    def _srv_emergency(self, _request, response):
+        result = self.session.emergency()
+        response.success, response.message = result.success, result.message
+        self.get_logger().warning(f"emergency: {result.message}")
+        return response
+
+
+class _RosLog:
+    """The session logs through the node's logger (stdout, with the node name)."""
+
+    def __init__(self, node: Node) -> None:
+        self._logger = node.get_logger()
+
+    def info(self, text: str) -> None:
+        self._logger.info(text)
+
+    def warning(self, text: str) -> None:
+        self._logger.warning(text)
+
+    def error(self, text: str) -> None:
+        self._logger.error(text)
+
+
+def _check_ipv4(name: str, value: str) -> None:
+    import ipaddress
+    try:
+        ipaddress.IPv4Address(value)
+    except ValueError as exc:
+        raise ConfigError(f"parameter {name} must be an IPv4 address, got {value!r}") from exc
+
+
+def _quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """ZYX Euler (yaw, pitch, roll) -> (x, y, z, w)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+
+
+def main(args: list[str] | None = None) -> None:
+    # our own SIGINT/SIGTERM handling: the shutdown sequence (hover, land) needs the sockets,
+    # and rclpy's default handler would tear the context down first
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def on_signal(signum, _frame) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        node = TelloDriverNode()
+    except ConfigError as exc:
+        rclpy.logging.get_logger("tello_driver").error(f"invalid configuration: {exc}")
+        rclpy.try_shutdown()
+        sys.exit(2)
+    except OSError as exc:
+        rclpy.logging.get_logger("tello_driver").error(
+            f"cannot open the UDP sockets ({exc}); is another driver using these ports?")
+        rclpy.try_shutdown()
+        sys.exit(1)
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        node.get_logger().info("stopping: rc 0 0 0 0, then land if flying")
+        node.session.shutdown()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,253 @@
+"""`tello_emulator`: a Tello EDU on loopback, speaking SDK 2.0 over UDP and flying SimWorld.
+
+    tello_emulator [--track FILE] [--lighting L] [--seed N] [--bind 127.0.0.1]
+                   [--command-port 8889] [--state-port 8890] [--video-port 11111]
+                   [--log FILE] [--events FILE] [--realtime-factor F] [--no-video] ...
+
+It listens for commands on --bind:--command-port and answers each to its sender. After
+`command` it pushes the state string at 10 Hz to the commanding host's --state-port, and after
+`streamon` H.264 of the sim camera to the commanding host's --video-port (ports on the host
+side, as the real drone uses 8890/11111 on whoever commanded it). Several emulators run side by
+side on different --bind addresses (127.0.0.x) or command ports. No rclpy: the driver is tested
+against the protocol, over real sockets.
+
+--log FILE   every received datagram, one JSON object a line:
+             {"t": wall_s, "mono": monotonic_s, "src": "ip:port", "data": "..."}
+             (CLOCK_MONOTONIC is shared by the processes of one machine: tests compare it with
+             their own time.monotonic())
+--events FILE  the referee's events as JSON lines, the dicts of `race_events`.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import selectors
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import IO
+
+from tello_driver.calibration import CalibrationError, load_calibration
+from tello_driver.paths import default_camera_file, resolve_param_path
+
+from .emulator_protocol import SdkProtocol
+from .track import TrackError, load_track
+from .world import LIGHTINGS, SimConfig, SimWorld
+
+_log = logging.getLogger("tello_emulator")
+
+STATE_PERIOD_S = 0.1          # the Tello pushes its state at ~10 Hz
+STEP_S = 0.01                 # the loop's period; SimWorld sub-steps physics itself
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="tello_emulator", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--track", default="three_gates.yaml",
+                    help="track YAML (a path, or a name under params/tracks/)")
+    ap.add_argument("--lighting", default="daylight", choices=LIGHTINGS)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--bind", default="127.0.0.1", help="address the emulated drone listens on")
+    ap.add_argument("--command-port", type=int, default=8889)
+    ap.add_argument("--state-port", type=int, default=8890, help="host port the state goes to")
+    ap.add_argument("--video-port", type=int, default=11111, help="host port the video goes to")
+    ap.add_argument("--log", type=Path, help="JSON lines of every received datagram")
+    ap.add_argument("--events", type=Path, help="JSON lines of the referee's events")
+    ap.add_argument("--camera-file", default="", help="calibration YAML (default: the Tello's)")
+    ap.add_argument("--realtime-factor", type=float, default=1.0,
+                    help="sim seconds per wall second (the protocol's timeouts stay wall time)")
+    ap.add_argument("--image-latency", type=float, default=0.0,
+                    help="extra sim camera latency, s, on top of encode+network (default 0)")
+    ap.add_argument("--no-video", action="store_true", help="ignore streamon: no rendering")
+    ap.add_argument("--stamp-frames", action="store_true",
+                    help="draw the encode time as a corner barcode (the video benchmark)")
+    ap.add_argument("--no-noise", action="store_true", help="no sensor noise / motion blur")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    for name in ("command_port", "state_port", "video_port"):
+        if not 1 <= getattr(args, name) <= 65535:
+            ap.error(f"--{name.replace('_', '-')} must be a UDP port 1..65535")
+    if not (math.isfinite(args.realtime_factor) and 0.05 <= args.realtime_factor <= 20):
+        ap.error("--realtime-factor must be within 0.05..20")
+    if not (math.isfinite(args.image_latency) and 0 <= args.image_latency <= 2):
+        ap.error("--image-latency must be within 0..2 s")
+    if args.seed < 0:
+        ap.error("--seed must be >= 0")
+    try:
+        socket.inet_aton(args.bind)
+    except OSError:
+        ap.error(f"--bind must be an IPv4 address, got {args.bind!r}")
+    return args
+
+
+class _JsonLines:
+    def __init__(self, path: Path | None) -> None:
+        self._file: IO | None = None
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(path, "a", buffering=1)   # line-buffered: readers see it live
+
+    def write(self, obj: dict) -> None:
+        if self._file is not None:
+            self._file.write(json.dumps(obj) + "\n")
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+class Emulator:
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        track_path = resolve_param_path(args.track, "tracks")
+        self.track = load_track(track_path)
+        camera = resolve_param_path(args.camera_file, "camera") if args.camera_file else default_camera_file()
+        calibration = load_calibration(camera)
+        self.video_enabled = not args.no_video
+        config = SimConfig(lighting=args.lighting, seed=args.seed, image_latency_s=args.image_latency,
+                           render=self.video_enabled, motion_blur=not args.no_noise,
+                           noise=not args.no_noise)
+        self.world = SimWorld(self.track, calibration, config)
+        if self.video_enabled:
+            _ = self.world.renderer   # build it now (~1-2 s), not while the first command waits
+        self.protocol = SdkProtocol(self.world)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # SO_REUSEADDR lets a client that binds 0.0.0.0 on the same port (DJITelloPy binds
+        # its command socket to 8889, the port it sends to) share the port with us on one host
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((args.bind, args.command_port))
+        self.sock.setblocking(False)
+        # state and video leave from the drone's address too (clients filter on it)
+        self.out_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.out_sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 * 1024 * 1024)
+        self.out_sock.bind((args.bind, 0))
+        self.log = _JsonLines(args.log)
+        self.events = _JsonLines(args.events)
+        self.host_ip: str | None = None
+        self.streaming = False
+        self.video = None
+        self._running = True
+
+    def stop(self, *_args) -> None:
+        self._running = False
+
+    def _start_video(self) -> None:
+        if self.video is None:
+            from .emulator_video import EncoderConfig, H264Encoder, VideoStreamer
+            cal = self.world.calibration
+            encoder = H264Encoder(EncoderConfig(width=cal.width, height=cal.height,
+                                                fps=self.world.config.image_rate_hz))
+            self.video = VideoStreamer(self.out_sock, encoder, stamp_frames=self.args.stamp_frames)
+        self.video.set_target((self.host_ip, self.args.video_port))
+
+    def _on_datagram(self, data: bytes, address: tuple[str, int]) -> None:
+        text = data.decode("utf-8", errors="replace")
+        self.log.write({"t": time.time(), "mono": time.monotonic(), "src": f"{address[0]}:{address[1]}",
+                        "data": text})
+        was_sdk = self.protocol.sdk_mode
+        reply = self.protocol.handle(text, address)
+        word = text.strip().split(" ")[0].lower() if text.strip() else ""
+        if self.protocol.sdk_mode and (not was_sdk or word == "command"):
+            if self.host_ip != address[0]:
+                _log.info(f"commanded by {address[0]}; state to :{self.args.state_port}")
+            self.host_ip = address[0]
+        if reply is not None and reply == "ok" and word in ("streamon", "streamoff"):
+            self.streaming = word == "streamon"
+            if self.video_enabled and self.streaming:
+                self._start_video()
+            elif self.video is not None:
+                self.video.set_target(None)
+        if reply is not None:
+            self._reply(reply, address)
+
+    def _reply(self, text: str, address: tuple[str, int]) -> None:
+        try:
+            self.sock.sendto(text.encode("ascii"), address)
+        except OSError as exc:
+            _log.debug(f"reply to {address} failed: {exc}")
+
+    def run(self) -> int:
+        selector = selectors.DefaultSelector()
+        selector.register(self.sock, selectors.EVENT_READ)
+        rtf = self.args.realtime_factor
+        last = time.monotonic()
+        next_state = last
+        _log.info(f"Tello emulator on {self.args.bind}:{self.args.command_port}, track "
+                  f"{self.track.name}, {'video' if self.video_enabled else 'no video'}")
+        try:
+            while self._running:
+                now = time.monotonic()
+                timeout = max(0.0, min(last + STEP_S, next_state) - now)
+                for _key, _ev in selector.select(timeout):
+                    while True:
+                        try:
+                            data, address = self.sock.recvfrom(4096)
+                        except (BlockingIOError, InterruptedError):
+                            break
+                        except OSError:
+                            break
+                        self._on_datagram(data, address)
+                now = time.monotonic()
+                if now - last >= STEP_S:
+                    # wall time elapsed, capped so a stall (load) does not become a jump
+                    self.world.step(min(now - last, 0.1) * rtf)
+                    last = now
+                    for text, address in self.protocol.poll():
+                        self._reply(text, address)
+                    for event in self.world.pop_events():
+                        self.events.write(event)
+                        _log.info(f"event {event}")
+                    frames = self.world.pop_frames()
+                    if frames and self.video is not None and self.streaming and frames[-1].image is not None:
+                        self.video.submit(frames[-1].image)
+                if self.host_ip is not None and now >= next_state:
+                    next_state = max(next_state + STATE_PERIOD_S, now)
+                    try:
+                        self.out_sock.sendto(self.protocol.state_string().encode("ascii"),
+                                             (self.host_ip, self.args.state_port))
+                    except OSError:
+                        pass
+                elif self.host_ip is None:
+                    next_state = now + STATE_PERIOD_S
+        finally:
+            for event in self.world.pop_events():
+                self.events.write(event)
+            if self.video is not None:
+                self.video.close()
+            self.sock.close()
+            self.out_sock.close()
+            self.log.close()
+            self.events.close()
+            video = ""
+            if self.video is not None:
+                v = self.video
+                video = (f"; video {v.frames_sent} frames sent, {v.frames_skipped} skipped, encode "
+                         f"{1000 * v.encode_time_s / max(1, v.frames_sent):.1f} ms/frame")
+            _log.info(f"stopped; drone {self.world.state.status}{video}")
+        return 0
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
+                        format="[tello_emulator] %(message)s", stream=sys.stderr)
+    try:
+        emulator = Emulator(args)
+    except (TrackError, CalibrationError, FileNotFoundError) as exc:
+        _log.error(f"bad configuration: {exc}")
+        sys.exit(2)
+    except OSError as exc:
+        _log.error(f"cannot bind {args.bind}:{args.command_port}: {exc.strerror or exc}")
+        sys.exit(1)
+    signal.signal(signal.SIGINT, emulator.stop)
+    signal.signal(signal.SIGTERM, emulator.stop)
+    sys.exit(emulator.run())
+
+
+if __name__ == "__main__":
+    main()

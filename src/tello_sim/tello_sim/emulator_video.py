@@ -1,0 +1,159 @@
+"""The emulator's video: BGR frames -> H.264 as a Tello sends it, over UDP (no rclpy).
+
+libx264 with `tune=zerolatency` (no B-frames, no lookahead: one frame in, one frame out) and
+`preset=ultrafast`, a keyframe every `gop` frames with SPS/PPS repeated in band (x264 does so
+when no global header is requested), so a decoder that joins late starts at the next keyframe,
+as with a real Tello. Each frame goes out in datagrams of at most 1460 bytes, ending with a
+shorter one (tello_driver.video.packetise).
+
+`stamp_barcode` / `read_barcode` put a number (the encode time) into the image's top-left corner
+as big black/white cells that survive compression: the video benchmark reads it back after the
+driver's decode, to measure encode -> publish across processes.
+"""
+from __future__ import annotations
+
+import fractions
+import logging
+import socket
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from tello_driver.video import MAX_DATAGRAM, packetise
+
+_log = logging.getLogger(__name__)
+
+BARCODE_BITS = 48
+BARCODE_CELL_PX = 12          # 48 cells x 12 px = 576 px wide, 12 px high + a guard row
+
+
+def stamp_barcode(image: np.ndarray, value: int, cell_px: int = BARCODE_CELL_PX) -> None:
+    """Write `value` (48 bits, MSB first) into row 0 of cells, in place: white = 1, black = 0."""
+    if not 0 <= value < 1 << BARCODE_BITS:
+        raise ValueError(f"barcode value must fit {BARCODE_BITS} bits, got {value}")
+    for bit in range(BARCODE_BITS):
+        on = (value >> (BARCODE_BITS - 1 - bit)) & 1
+        image[0:cell_px, bit * cell_px:(bit + 1) * cell_px] = 255 if on else 0
+
+
+def read_barcode(image: np.ndarray, cell_px: int = BARCODE_CELL_PX) -> int:
+    """The value written by stamp_barcode, read at the cell centres after lossy coding."""
+    value = 0
+    c = cell_px // 2
+    for bit in range(BARCODE_BITS):
+        patch = image[c - 2:c + 2, bit * cell_px + c - 2:bit * cell_px + c + 2]
+        value = (value << 1) | int(patch.mean() > 127)
+    return value
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    width: int = 960
+    height: int = 720
+    fps: float = 30.0
+    gop: int = 30                 # a keyframe every second, as the Tello does about
+    bit_rate: int = 2_500_000     # the Tello streams ~2-4 Mbit/s
+
+
+class H264Encoder:
+    def __init__(self, config: EncoderConfig = EncoderConfig()) -> None:
+        import av
+        self._av = av
+        self.config = config
+        ctx = av.CodecContext.create("libx264", "w")
+        ctx.width = config.width
+        ctx.height = config.height
+        ctx.pix_fmt = "yuv420p"
+        ctx.time_base = fractions.Fraction(1, int(round(config.fps)))
+        ctx.framerate = fractions.Fraction(int(round(config.fps)), 1)
+        ctx.gop_size = config.gop
+        ctx.bit_rate = config.bit_rate
+        ctx.max_b_frames = 0
+        # repeat-headers: SPS/PPS before every keyframe, in band (Annex-B), as the Tello sends
+        ctx.options = {"preset": "ultrafast", "tune": "zerolatency",
+                       "x264-params": f"keyint={config.gop}:min-keyint={config.gop}:repeat-headers=1"}
+        self._ctx = ctx
+        self._pts = 0
+
+    def encode(self, image: np.ndarray) -> bytes:
+        """One BGR frame -> its Annex-B bytes (zerolatency: never held back)."""
+        if image.shape[:2] != (self.config.height, self.config.width):
+            import cv2
+            image = cv2.resize(image, (self.config.width, self.config.height))
+        frame = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="bgr24")
+        frame.pts = self._pts
+        self._pts += 1
+        return b"".join(bytes(p) for p in self._ctx.encode(frame))
+
+
+class VideoStreamer:
+    """A thread: takes the newest frame handed in, stamps, encodes and sends it.
+
+    Newest-frame-wins on the input too: if encoding ever falls behind the sim, frames are
+    skipped rather than queued (a real Tello drops frames rather than lag further)."""
+
+    def __init__(self, sock: socket.socket, encoder: H264Encoder, stamp_frames: bool = False,
+                 max_datagram: int = MAX_DATAGRAM) -> None:
+        self._sock = sock
+        self._encoder = encoder
+        self.stamp_frames = stamp_frames
+        self.max_datagram = max_datagram
+        self._cond = threading.Condition()
+        self._pending: np.ndarray | None = None
+        self._target: tuple[str, int] | None = None
+        self._stop = False
+        self.frames_sent = 0
+        self.frames_skipped = 0
+        self.bytes_sent = 0
+        self.encode_time_s = 0.0
+        self._thread = threading.Thread(target=self._run, name="emulator-video", daemon=True)
+        self._thread.start()
+
+    def set_target(self, target: tuple[str, int] | None) -> None:
+        with self._cond:
+            self._target = target
+
+    def submit(self, image: np.ndarray) -> None:
+        with self._cond:
+            if self._target is None:
+                return
+            if self._pending is not None:
+                self.frames_skipped += 1
+            self._pending = image
+            self._cond.notify()
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while self._pending is None and not self._stop:
+                    self._cond.wait()
+                if self._stop:
+                    return
+                image, self._pending = self._pending, None
+                target = self._target
+            if target is None:
+                continue
+            if self.stamp_frames:
+                image = image.copy()
+                # wall-clock microseconds at encode start (mod 2^48): the benchmark compares
+                # it with the driver's image stamp, which is wall clock at decode
+                stamp_barcode(image, int(time.time() * 1e6) % (1 << BARCODE_BITS))
+            started = time.perf_counter()
+            data = self._encoder.encode(image)
+            self.encode_time_s += time.perf_counter() - started
+            for chunk in packetise(data, self.max_datagram):
+                try:
+                    self._sock.sendto(chunk, target)
+                except OSError as exc:      # nobody listening yet: like radio into the void
+                    _log.debug("video sendto %s failed: %s", target, exc)
+                    break
+                self.bytes_sent += len(chunk)
+            self.frames_sent += 1
+
+    def close(self) -> None:
+        with self._cond:
+            self._stop = True
+            self._cond.notify()
+        self._thread.join(timeout=2.0)
