@@ -247,6 +247,8 @@ class GateDetector:
         self.config = config
         self.set_intrinsics(camera_matrix, distortion)
         self._dictionary = aruco_dictionary(config.dictionary)
+        # modules across a marker, black border included (6 for 4x4, 7 for 5x5 / ARUCO_ORIGINAL)
+        self._modules = int(self._dictionary.markerSize) + 2
         self._full = cv2.aruco.ArucoDetector(self._dictionary, self._full_parameters())
         self._roi_params = self._base_parameters()
         self._roi_params.minMarkerPerimeterRate = 0.2
@@ -364,8 +366,8 @@ class GateDetector:
                 return None
             if (x1 - x0) * (y1 - y0) > 0.5 * w * h:
                 return None   # a huge marker: the full search (decimated) is cheaper
-            # the threshold window follows the marker's module size (1/6 of a 4x4 marker)
-            module = side / 6.0
+            # the threshold window follows the marker's module size
+            module = side / self._modules
             win = _odd(min(max(module * 1.5, 5), 41))
             p = self._roi_params
             if p.adaptiveThreshWinSizeMin != win:
@@ -391,7 +393,8 @@ class GateDetector:
         side = float(np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1)))
         # half window ~ 40% of a module: big enough to see the corner's two edges, small enough
         # to keep the neighbouring bit corners out
-        half = int(min(6, max(2, round(0.4 * side / 6.0))))
+        module = side / self._modules
+        half = int(min(6, max(2, round(0.4 * module))))
         pts = np.ascontiguousarray(corners, dtype=np.float32).reshape(-1, 1, 2)
         h, w = gray.shape
         if np.any(pts < half + 1) or np.any(pts[..., 0] > w - half - 2) or np.any(pts[..., 1] > h - half - 2):
@@ -400,7 +403,7 @@ class GateDetector:
                          (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
         refined = pts.reshape(4, 2).astype(np.float64)
         # a refinement that ran away (blur, occlusion) is worse than the raw corner
-        if np.max(np.linalg.norm(refined - corners, axis=1)) > max(2.0, 0.5 * side / 6.0 + 1.0):
+        if np.max(np.linalg.norm(refined - corners, axis=1)) > max(2.0, 0.5 * module + 1.0):
             return corners
         return refined
 

@@ -26,30 +26,11 @@ from tello_driver.calibration import CalibrationError, load_calibration
 from tello_driver.paths import default_camera_file, resolve_param_path
 
 from .detector import SELECTIONS, ConfigError, DetectionResult, DetectorConfig, GateDetection, GateDetector, GateGeometry
+from .track_geometry import geometry_from_track
 from .image import ImageError, image_from_fields
 
 CAMERA_FRAME = "camera_optical_frame"
 RUNTIME_PARAMS = ("selection", "expected_id")
-
-
-def geometry_from_track(path: str) -> tuple[str, dict[int, GateGeometry]]:
-    """(dictionary, geometry by marker id) of a track file; ConfigError when the track mixes
-    dictionaries or gives one id two geometries (the detector could not tell them apart)."""
-    from tello_sim.track import TrackError, load_track
-    try:
-        track = load_track(resolve_param_path(path, "tracks"))
-    except TrackError as exc:
-        raise ConfigError(f"track: {exc}") from exc
-    if len(track.dictionaries) != 1:
-        raise ConfigError(f"track {path}: gates use several dictionaries {sorted(track.dictionaries)}; "
-                          "one detector searches one dictionary")
-    by_id: dict[int, GateGeometry] = {}
-    for gate in track.gates:
-        geo = GateGeometry(marker_size_m=gate.marker_size, marker_offset_m=tuple(gate.marker_offset))
-        if by_id.setdefault(gate.marker_id, geo) != geo:
-            raise ConfigError(f"track {path}: gates sharing marker id {gate.marker_id} differ in marker size "
-                              "or offset")
-    return next(iter(track.dictionaries)), by_id
 
 
 class _Throttle:
