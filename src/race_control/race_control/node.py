@@ -1,0 +1,244 @@
+"""race_controller: gate_pose -> cmd_vel through one of the paper's strategies.
+
+Wiring only; the strategies are race_control.strategies (pure, no rclpy).
+- in:  gate_pose (PoseStamped, camera optical frame, sensor-data QoS); a NaN pose is ignored.
+- out: cmd_vel (Twist, reliable depth 1) at rate_hz (zeros until `start`, after `stop` and once
+       the strategy is done), also immediately on each new gate_pose to keep the image-stamp ->
+       cmd_vel latency low; phase (String `<strategy>:<phase>` on each change, reliable,
+       transient local); gates_passed (Int32, transient local); control_latency_ms (Float64: now
+       minus the stamp of the gate_pose behind each cmd_vel it caused).
+- services: start, stop (std_srvs/Trigger).
+- parameters (params/race_controller.yaml): strategy (changeable at runtime: an unknown name is
+  rejected with the reason; a switch hovers for switch_hover_s, then starts the new strategy at
+  its first phase keeping the gates-passed count), rate_hz, gates_total, camera_pitch_rad,
+  camera_offset_m, switch_hover_s and every `<strategy>.<gain>` (changeable at runtime, validated).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+import rclpy
+from geometry_msgs.msg import PoseStamped, Twist
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from std_msgs.msg import Float64, Int32, String
+from std_srvs.srv import Trigger
+
+from .strategies import (STRATEGIES, VelocityCommand, config_from_parameters, default_parameters,
+                         make_strategy, observation_from_pose, unknown_strategy_reason)
+
+NODE_PARAMS: dict[str, Any] = {
+    "strategy": "drone_frame",
+    "rate_hz": 30.0,
+    "gates_total": 0,
+    "camera_pitch_rad": 0.0,
+    "camera_offset_m": 0.035,
+    "switch_hover_s": 0.5,
+}
+READ_ONLY = ("rate_hz", "camera_pitch_rad", "camera_offset_m")
+
+
+class ConfigError(ValueError):
+    pass
+
+
+def to_twist(cmd: VelocityCommand) -> Twist:
+    t = Twist()
+    t.linear.x, t.linear.y, t.linear.z = float(cmd.forward_mps), float(cmd.left_mps), float(cmd.up_mps)
+    t.angular.z = float(cmd.yaw_rate_radps)
+    return t
+
+
+def _check_node_params(values: dict[str, Any]) -> None:
+    reason = unknown_strategy_reason(str(values["strategy"]))
+    if reason:
+        raise ConfigError(f"strategy: {reason}")
+    rate = values["rate_hz"]
+    if not (isinstance(rate, (int, float)) and math.isfinite(rate) and 20.0 <= rate <= 200.0):
+        raise ConfigError(f"rate_hz must be in [20, 200] Hz, got {rate!r}")
+    gates = values["gates_total"]
+    if isinstance(gates, bool) or not isinstance(gates, int) or gates < 0:
+        raise ConfigError(f"gates_total must be an integer >= 0 (0 = no limit), got {gates!r}")
+    for name in ("camera_pitch_rad", "camera_offset_m", "switch_hover_s"):
+        v = values[name]
+        if not (isinstance(v, (int, float)) and math.isfinite(v)):
+            raise ConfigError(f"{name} must be a finite number, got {v!r}")
+    if values["switch_hover_s"] < 0:
+        raise ConfigError(f"switch_hover_s must be >= 0, got {values['switch_hover_s']!r}")
+    for name in STRATEGIES:
+        try:
+            config_from_parameters(name, values)
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(str(exc)) from exc
+
+
+class RaceController(Node):
+    def __init__(self) -> None:
+        super().__init__("race_controller")
+        for name, default in {**NODE_PARAMS, **default_parameters()}.items():
+            self.declare_parameter(name, default, ParameterDescriptor(
+                read_only=False, dynamic_typing=isinstance(default, float)))
+        self._values = {name: self.get_parameter(name).value for name in {**NODE_PARAMS, **default_parameters()}}
+        _check_node_params(self._values)          # raises ConfigError: main() exits non-zero
+        self._strategy = make_strategy(self._values["strategy"], self._values, int(self._values["gates_total"]))
+        self._running = False
+        self._hover_until_s = -math.inf
+        self._published_phase = ""
+        self._gates_reported = -1
+        self._rejected_nan = 0
+
+        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._cmd_pub = self.create_publisher(Twist, "cmd_vel", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        self._phase_pub = self.create_publisher(String, "phase", latched)
+        self._gates_pub = self.create_publisher(Int32, "gates_passed", latched)
+        self._latency_pub = self.create_publisher(Float64, "control_latency_ms", 50)
+        self.create_subscription(PoseStamped, "gate_pose", self._on_gate_pose, qos_profile_sensor_data)
+        self.create_service(Trigger, "start", self._on_start)
+        self.create_service(Trigger, "stop", self._on_stop)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_timer(1.0 / float(self._values["rate_hz"]), self._tick)
+        self._publish_phase(force=True)
+        self.get_logger().info(f"strategy {self._strategy.name}, {self._values['rate_hz']} Hz, "
+                               f"gates_total {self._values['gates_total']}; waiting for start")
+
+    # --- time ---------------------------------------------------------------------------------
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # --- control ------------------------------------------------------------------------------
+    def _command(self, gate, now_s: float) -> VelocityCommand:
+        if not self._running:
+            return VelocityCommand()
+        if now_s < self._hover_until_s:          # a strategy switch hovers first
+            return VelocityCommand()
+        if self._hover_until_s > -math.inf:      # the hover is over: the new strategy starts now
+            self._hover_until_s = -math.inf
+            self._strategy.reset(now_s, self._strategy.gates_passed)
+        return self._strategy.step(gate, now_s)
+
+    def _publish(self, cmd: VelocityCommand) -> None:
+        self._cmd_pub.publish(to_twist(cmd))
+        self._publish_phase()
+        if self._strategy.gates_passed != self._gates_reported:
+            self._gates_reported = self._strategy.gates_passed
+            self._gates_pub.publish(Int32(data=int(self._gates_reported)))
+
+    def _tick(self) -> None:
+        self._publish(self._command(None, self._now_s()))
+
+    def _on_gate_pose(self, msg: PoseStamped) -> None:
+        p, q = msg.pose.position, msg.pose.orientation
+        stamp_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        try:
+            gate = observation_from_pose(stamp_s, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w),
+                                         float(self._values["camera_pitch_rad"]),
+                                         float(self._values["camera_offset_m"]))
+        except ValueError as exc:
+            self._rejected_nan += 1
+            if self._rejected_nan == 1 or self._rejected_nan % 100 == 0:
+                self.get_logger().warning(f"ignoring gate_pose ({exc}); {self._rejected_nan} so far")
+            return
+        now = self._now_s()
+        cmd = self._command(gate, now)
+        self._publish(cmd)
+        if self._running:
+            self._latency_pub.publish(Float64(data=(now - stamp_s) * 1000.0))
+
+    def _publish_phase(self, force: bool = False) -> None:
+        if self._hover_until_s > -math.inf and self._running:
+            phases = ["switching"]
+        else:
+            phases = [p for _, p in self._strategy.transitions] or [self._strategy.phase]
+            self._strategy.transitions.clear()
+        for phase in phases:
+            text = f"{self._strategy.name}:{phase if self._running or phase == 'done' else 'idle'}"
+            if force or text != self._published_phase:
+                self._published_phase = text
+                self._phase_pub.publish(String(data=text))
+                self.get_logger().info(f"phase {text} (gates passed {self._strategy.gates_passed})")
+                force = False
+
+    # --- services -----------------------------------------------------------------------------
+    def _on_start(self, request, response):
+        if self._running:
+            response.success, response.message = True, "already running"
+            return response
+        self._running = True
+        self._hover_until_s = -math.inf
+        self._strategy.reset(self._now_s(), self._strategy.gates_passed)
+        self._publish_phase()
+        response.success, response.message = True, f"started {self._strategy.name} at {self._strategy.phase}"
+        return response
+
+    def _on_stop(self, request, response):
+        self._running = False
+        self._cmd_pub.publish(to_twist(VelocityCommand()))
+        self._publish_phase()
+        response.success, response.message = True, "stopped: cmd_vel zero"
+        return response
+
+    # --- parameters ---------------------------------------------------------------------------
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        values = dict(self._values)
+        for param in params:
+            if param.name in READ_ONLY:
+                return SetParametersResult(successful=False,
+                                           reason=f"{param.name} is read-only at runtime (restart the node)")
+            if param.name in values:
+                values[param.name] = param.value
+        try:
+            _check_node_params(values)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        old = self._values
+        self._values = values
+        now = self._now_s()
+        if values["strategy"] != old["strategy"]:
+            passed = self._strategy.gates_passed
+            self._strategy = make_strategy(values["strategy"], values, int(values["gates_total"]))
+            self._strategy.gates_passed = passed
+            self._hover_until_s = now + float(values["switch_hover_s"])
+            self.get_logger().info(f"switching to {values['strategy']}: hover {values['switch_hover_s']} s, "
+                                   f"then {self._strategy.first_phase} (gates passed {passed})")
+            self._cmd_pub.publish(to_twist(VelocityCommand()))
+            self._publish_phase()
+        else:
+            # gains of the running strategy apply from the next step; the phase is kept
+            name = values["strategy"]
+            config = config_from_parameters(name, values)
+            self._strategy.config = config
+            self._strategy.lost = config.lost
+            self._strategy.gates_total = int(values["gates_total"])
+        return SetParametersResult(successful=True)
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = RaceController()
+        rclpy.spin(node)
+    except ConfigError as exc:
+        rclpy.logging.get_logger("race_controller").fatal(f"invalid parameters: {exc}")
+        code = 2
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:   # leave the drone hovering, never with the last command active
+                node._cmd_pub.publish(to_twist(VelocityCommand()))
+            except Exception:  # noqa: BLE001 - the context may already be gone
+                pass
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
