@@ -1,0 +1,160 @@
+"""Session failsafes and connection handling against a scripted drone on loopback."""
+from __future__ import annotations
+
+import socket
+import time
+
+import pytest
+
+from test_driver_sdk import FakeDrone
+from tello_driver.sdk import CommandConfig, RcStreamConfig
+from tello_driver.session import SessionConfig, TelloSession
+
+STATE = ("mid:-2;x:-200;y:-200;z:-200;mpry:0,0,0;pitch:0;roll:0;yaw:0;vgx:0;vgy:0;vgz:0;"
+         "templ:60;temph:63;tof:90;h:90;bat:{bat};baro:100.90;time:3;agx:0.00;agy:0.00;agz:-1000.00;\r\n")
+
+
+def free_port(ip: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((ip, 0))
+        return s.getsockname()[1]
+
+
+def wait(pred, timeout_s=5.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not pred():
+        time.sleep(0.01)
+    return pred()
+
+
+def ok_unless_rc(text):
+    if text.startswith("rc"):
+        return None
+    return "90" if text.endswith("?") else "ok"
+
+
+def make(drone: FakeDrone, video=False, **kw) -> TelloSession:
+    ip, port = drone.address
+    cfg = SessionConfig(command=CommandConfig(drone_ip=ip, command_port=port, local_ip="127.0.0.1",
+                                              reply_timeout_s=0.5),
+                        state_port=free_port(), video_port=free_port(), video=video,
+                        connect_retry_s=0.2, connect_timeout_s=0.2, **kw)
+    return TelloSession(cfg)
+
+
+@pytest.fixture
+def drone():
+    d = FakeDrone(ok_unless_rc)
+    yield d
+    d.close()
+
+
+def test_missing_drone_is_retried_and_connected_when_it_appears():
+    present = {"on": False}
+    d = FakeDrone(lambda t: ok_unless_rc(t) if present["on"] else None)
+    s = make(d, video=True)
+    try:
+        assert wait(lambda: d.texts().count("command") >= 3)    # keeps trying, does not crash
+        assert not s.connected
+        assert not s.takeoff().success                          # clear refusal meanwhile
+        present["on"] = True
+        assert wait(lambda: s.connected)
+        assert wait(lambda: "streamon" in d.texts())
+        assert d.texts().index("streamon") > d.texts().index("command")
+    finally:
+        s.shutdown()
+        d.close()
+
+
+def test_controller_silence_lands(drone):
+    s = make(drone, controller_timeout_s=0.6)
+    try:
+        assert wait(lambda: s.connected)
+        t0 = time.monotonic()
+        assert s.takeoff().success
+        assert wait(lambda: "land" in drone.texts(), 3.0)
+        t_land = next(t for t, text, _ in drone.received if text == "land")
+        assert t_land - t0 >= 0.6
+        assert not s.flying and s.failsafe_landings == ["no cmd_vel for 0.6 s"]
+    finally:
+        s.shutdown()
+
+
+def test_commands_keep_controller_failsafe_quiet(drone):
+    s = make(drone, controller_timeout_s=0.6)
+    try:
+        assert wait(lambda: s.connected)
+        assert s.takeoff().success
+        for _ in range(12):
+            assert s.set_velocity(0.0, 0.0, 0.0, 0.0)
+            time.sleep(0.1)
+        assert "land" not in drone.texts() and s.flying
+    finally:
+        s.shutdown()
+
+
+def test_low_battery_lands_but_spoofed_state_does_not(drone):
+    s = make(drone, low_battery_pct=10)
+    spoofer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    spoofer.bind(("127.0.0.2", 0))
+    try:
+        assert wait(lambda: s.connected)
+        assert s.takeoff().success
+        s.set_velocity(0.1, 0, 0, 0)
+        port = s.config.state_port
+        for _ in range(5):
+            spoofer.sendto(STATE.format(bat=5).encode(), ("127.0.0.1", port))
+            drone.sock.sendto(STATE.format(bat=50).encode(), ("127.0.0.1", port))
+            time.sleep(0.05)
+        time.sleep(0.3)
+        assert "land" not in drone.texts() and s.flying
+        assert s.state_rx.ignored == 5
+        drone.sock.sendto(STATE.format(bat=10).encode(), ("127.0.0.1", port))
+        assert wait(lambda: "land" in drone.texts(), 2.0)
+        assert s.failsafe_landings == ["battery 10 % <= 10 %"]
+    finally:
+        s.shutdown()
+        spoofer.close()
+
+
+def test_keepalive_while_landed(drone):
+    s = make(drone, keepalive_period_s=0.3)
+    try:
+        assert wait(lambda: s.connected)
+        assert wait(lambda: drone.texts().count("battery?") >= 3, 3.0)
+    finally:
+        s.shutdown()
+
+
+def test_cmd_vel_non_finite_dropped_large_clamped(drone):
+    s = make(drone, rc=RcStreamConfig(rate_hz=30.0, cmd_timeout_s=1.0))
+    try:
+        assert wait(lambda: s.connected)
+        assert s.takeoff().success
+        assert not s.set_velocity(float("nan"), 0, 0, 0)
+        assert not s.set_velocity(0, float("inf"), 0, 0)
+        assert s.set_velocity(5.0, -3.0, 0.2, 10.0)            # way beyond +-100 rc
+        assert wait(lambda: "rc 100 100 20 -100" in drone.texts(), 2.0)
+        assert not any("nan" in t or "inf" in t for t in drone.texts())
+    finally:
+        s.shutdown()
+
+
+def test_shutdown_while_flying_hovers_then_lands(drone):
+    s = make(drone)
+    assert wait(lambda: s.connected)
+    assert s.takeoff().success
+    s.set_velocity(0.3, 0, 0, 0)
+    assert wait(lambda: "rc 0 30 0 0" in drone.texts())
+    s.shutdown()
+    texts = drone.texts()
+    i_land = texts.index("land")
+    assert texts[i_land - 1] == "rc 0 0 0 0"
+    assert not any(t.startswith("rc") and t != "rc 0 0 0 0" for t in texts[i_land:])
+
+
+def test_bad_session_config_rejected():
+    for kw in ({"keepalive_period_s": 15.0}, {"low_battery_pct": 101}, {"controller_timeout_s": -1.0},
+               {"state_port": 0}):
+        with pytest.raises(ValueError):
+            SessionConfig(**kw)
