@@ -249,7 +249,7 @@ def main(argv: list[str]) -> int:
                                                                     thresh_win_min=3, thresh_win_max=23,
                                                                     thresh_win_step=10, min_marker_px=7.2)),
         ("+ one tuned threshold window (7 px)", replace(config, tracking=False, search_scale=1.0, min_marker_px=7.2)),
-        ("+ decimated search (x0.5), full-res refine", replace(config, tracking=False)),
+        ("+ decimated search (x0.6), full-res refine", replace(config, tracking=False)),
         ("+ ROI tracking (ours)", config),
     ]
     lever_rows = []

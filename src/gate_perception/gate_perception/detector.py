@@ -75,7 +75,7 @@ class DetectorConfig:
     roi_margin: float = 0.6             # marker sides added on each side of the predicted marker
     roi_min_px: int = 48
     rescan_period: int = 10             # frames between full-frame searches while tracking
-    search_scale: float = 0.5           # lost-mode full-frame search resolution factor
+    search_scale: float = 0.6           # lost-mode full-frame search resolution factor
     thresh_win_min: int = 7             # adaptive threshold window(s), in pixels of the searched image
     thresh_win_max: int = 7
     thresh_win_step: int = 10
@@ -318,6 +318,7 @@ class GateDetector:
             mode = "roi"
         if markers is None:
             markers = self._search_full(gray)
+            mode = "full"
             self._frames_since_full = 0
         else:
             self._frames_since_full += 1

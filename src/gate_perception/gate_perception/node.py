@@ -68,7 +68,7 @@ class GateDetectorNode(Node):
         p("track", "")
         p("camera_file", "")
         p("tracking", True)
-        p("search_scale", 0.5)
+        p("search_scale", 0.6)
         p("rescan_period", 10)
         p("roi_margin", 0.6)
         p("thresh_win", 7)

@@ -1,0 +1,78 @@
+"""gate_detector + tello_sim as processes over real DDS: a hovering drone 1.5 m in front of a
+gate gets gate_pose stamped with the image's stamp, within 3 cm of the ground-truth gate centre."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import Image
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from race_control.processes import start_node
+from tello_driver.ros_msgs import seconds_from_stamp
+from tello_sim.camera import gate_pose_in_optical
+from tello_sim.track import load_track
+
+NS = "/tello"
+LATENCY_S = 0.1   # the sim's image_latency_s: an image stamped t shows the pose at t - latency
+
+
+def _yaw(q) -> float:
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def test_gate_pose_has_the_image_stamp_and_matches_ground_truth(ros_env, processes, probe, repo, params_dir,
+                                                                 tmp_path):
+    track_file = repo / "test" / "data" / "perception_gate_ahead.yaml"
+    gate = load_track(track_file).gates[0]
+    processes.append(start_node(
+        "tello_sim", ros_env, namespace=NS, params_files=[params_dir / "tello_sim.yaml"],
+        params={"track": str(track_file), "lighting": "daylight", "seed": 3, "image_latency_s": LATENCY_S,
+                "real_time_factor": 1.0}, log_dir=tmp_path))
+    processes.append(start_node(
+        "gate_detector", ros_env, namespace=NS, params_files=[params_dir / "gate_detector.yaml"],
+        params={"track": str(track_file), "use_sim_time": True}, log_dir=tmp_path))
+    image_stamps: set[float] = set()
+    probe.subscribe(Image, f"{NS}/image_raw",
+                    callback=lambda m: image_stamps.add(seconds_from_stamp(m.header.stamp)), keep=5)
+    probe.subscribe(PoseStamped, f"{NS}/gate_pose")
+    probe.subscribe(PoseStamped, f"{NS}/ground_truth", qos=10)
+    probe.subscribe(Float64, f"{NS}/detect_ms", qos=10)
+    assert probe.wait_for(lambda: probe.count(f"{NS}/detect_ms") >= 3, 60.0), "detector processed no image"
+
+    reply = probe.call(Trigger, f"{NS}/takeoff", timeout_s=60.0)
+    assert reply.success, reply.message
+    n0 = probe.count(f"{NS}/gate_pose")
+    # hover (no cmd_vel at all = zero command) and collect poses
+    assert probe.wait_for(lambda: probe.count(f"{NS}/gate_pose") >= n0 + 30, 60.0), "no gate_pose while hovering"
+
+    truth = [(seconds_from_stamp(m.header.stamp), m.pose) for _, m in probe.snapshot(f"{NS}/ground_truth")]
+    truth_t = np.array([t for t, _ in truth])
+    poses = [m for _, m in probe.snapshot(f"{NS}/gate_pose")[n0:]]
+    # the probe (best effort, 2 MB frames) may miss some images the detector got, so: many
+    # poses carry exactly a stamp the probe received, and every one sits on the image clock
+    # (30 Hz frames: capture k/30 s + latency), never a receive time
+    stamps = [seconds_from_stamp(m.header.stamp) for m in poses]
+    matched = [s for s in stamps if s in image_stamps]
+    assert len(matched) >= 10, f"only {len(matched)} of {len(stamps)} gate_pose stamps equal a received image stamp"
+    ref = min(image_stamps)
+    off_grid = [s for s in stamps if abs((s - ref) * 30.0 - round((s - ref) * 30.0)) > 1e-4]
+    assert not off_grid, f"gate_pose stamps not on the image clock: {off_grid[:5]}"
+    errors = []
+    for msg, stamp in zip(poses, stamps):
+        assert msg.header.frame_id == "camera_optical_frame"
+        i = int(np.argmin(np.abs(truth_t - (stamp - LATENCY_S))))
+        if abs(truth_t[i] - (stamp - LATENCY_S)) > 0.05:
+            continue   # no ground truth near the capture time
+        p = truth[i][1]
+        position = np.array([p.position.x, p.position.y, p.position.z])
+        p_true, _ = gate_pose_in_optical(gate, position, _yaw(p.orientation))
+        assert 1.0 <= np.linalg.norm(p_true) <= 2.0
+        got = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
+        errors.append(float(np.linalg.norm(got - p_true)))
+    assert len(errors) >= 20, f"only {len(errors)} gate poses could be matched to ground truth"
+    assert max(errors) < 0.03, f"gate centre error up to {max(errors) * 1e3:.0f} mm (median " \
+                               f"{np.median(errors) * 1e3:.0f} mm)"
+    probe.call(Trigger, f"{NS}/land", timeout_s=30.0)
