@@ -12,9 +12,9 @@
     camera_file: ""                  # fallback intrinsics when camera_info is missing/zero ("" = params/camera/tello_960x720.yaml)
     # speed levers (test/benchmarks/bench_perception.py measures them)
     tracking: true                   # search windows around the predicted markers, full frame when lost
-    search_scale: 0.6                # full-frame search on an image downscaled by this, corners refined at full size
+    search_scale: 0.5                # full-frame search on an image downscaled by this, corners refined at full size
     rescan_period: 10                # frames between full-frame searches while tracking (finds new gates)
     roi_margin: 0.6                  # tracking window: marker sides added on each side of the prediction
-    thresh_win: 7                    # adaptive threshold window (px of the searched image)
+    thresh_win: 5                    # adaptive threshold window (px of the searched image)
     upright_prior: true              # IPPE ambiguity: prefer the upright gate when both poses fit
     stats_period_s: 10.0             # log detect_ms p50 this often

@@ -248,8 +248,8 @@ def main(argv: list[str]) -> int:
         ("+ subpix, IPPE prior; default windows, full res", replace(config, tracking=False, search_scale=1.0,
                                                                     thresh_win_min=3, thresh_win_max=23,
                                                                     thresh_win_step=10, min_marker_px=7.2)),
-        ("+ one tuned threshold window (7 px)", replace(config, tracking=False, search_scale=1.0, min_marker_px=7.2)),
-        ("+ decimated search (x0.6), full-res refine", replace(config, tracking=False)),
+        ("+ one tuned threshold window (5 px)", replace(config, tracking=False, search_scale=1.0, min_marker_px=7.2)),
+        ("+ decimated search (x0.5), full-res re-read+refine", replace(config, tracking=False)),
         ("+ ROI tracking (ours)", config),
     ]
     lever_rows = []

@@ -75,11 +75,13 @@ class DetectorConfig:
     roi_margin: float = 0.6             # marker sides added on each side of the predicted marker
     roi_min_px: int = 48
     rescan_period: int = 10             # frames between full-frame searches while tracking
-    search_scale: float = 0.6           # lost-mode full-frame search resolution factor
-    thresh_win_min: int = 7             # adaptive threshold window(s), in pixels of the searched image
-    thresh_win_max: int = 7
+    search_scale: float = 0.5           # lost-mode full-frame search resolution factor
+    thresh_win_min: int = 5             # adaptive threshold window(s), in pixels of the searched image
+    thresh_win_max: int = 5
     thresh_win_step: int = 10
     min_marker_px: float = 8.0          # smallest marker side searched, in pixels of the searched image
+    small_marker_px: float = 60.0       # rejected quads up to this side (full-res px) are re-read at full res
+    max_verify: int = 6                 # at most this many per full-frame search
     corner_subpix: bool = True          # full-resolution cornerSubPix of every corner
     upright_prior: bool = True          # IPPE ambiguity: prefer the upright gate when both fit
     #: overrides of any cv2.aruco.DetectorParameters attribute, applied to every search
@@ -343,12 +345,61 @@ class GateDetector:
         else:
             small = gray
         self._set_full_perimeter_rate(small.shape)
-        corners, ids, _ = self._full.detectMarkers(small)
+        corners, ids, rejected = self._full.detectMarkers(small)
         found = markers_from_aruco(corners, ids)
         if scale < 1.0:
             # pixel centres: full = (small + 0.5) / scale - 0.5
             found = [(i, (c + 0.5) / scale - 0.5) for i, c in found]
+            found += self._verify_rejected(gray, rejected, scale, found)
         return [(i, self._refine(gray, c)) for i, c in found]
+
+    def _verify_rejected(self, gray: np.ndarray, rejected, scale: float,
+                         found: list[tuple[int, np.ndarray]]) -> list[tuple[int, np.ndarray]]:
+        """A small marker is often a good quad in the downscaled image whose bits are too few
+        pixels to read: re-read the smallest such quads in a full-resolution window, so
+        decimation costs no recall on far markers."""
+        if rejected is None or len(rejected) == 0:
+            return []
+        quads = [(np.asarray(q, dtype=np.float64).reshape(4, 2) + 0.5) / scale - 0.5 for q in rejected]
+        limit = self.config.small_marker_px
+        quads = [q for q in quads if float(np.max(np.ptp(q, axis=0))) <= limit
+                 and not any(np.linalg.norm(q.mean(axis=0) - c.mean(axis=0)) < 4.0 for _, c in found)]
+        quads.sort(key=lambda q: float(np.max(np.ptp(q, axis=0))))
+        out: list[tuple[int, np.ndarray]] = []
+        for q in quads[: self.config.max_verify]:
+            hit = self._search_window(gray, q, None)
+            if hit is not None and not any(np.linalg.norm(hit[1].mean(axis=0) - c.mean(axis=0)) < 4.0
+                                           for _, c in found + out):
+                out.append(hit)
+        return out
+
+    def _search_window(self, gray: np.ndarray, predicted: np.ndarray, marker_id: int | None
+                       ) -> tuple[int, np.ndarray] | None:
+        """Full-resolution search in a window around predicted corners; the hit (of that id,
+        if given) nearest the prediction, in full-image coordinates."""
+        h, w = gray.shape
+        lo = predicted.min(axis=0)
+        hi = predicted.max(axis=0)
+        side = float(np.max(hi - lo))
+        grow = max(self.config.roi_margin * side, self.config.roi_min_px / 2.0)
+        x0, y0 = int(max(0, math.floor(lo[0] - grow))), int(max(0, math.floor(lo[1] - grow)))
+        x1, y1 = int(min(w, math.ceil(hi[0] + grow) + 1)), int(min(h, math.ceil(hi[1] + grow) + 1))
+        if x1 - x0 < 16 or y1 - y0 < 16:
+            return None
+        # the threshold window follows the marker's module size
+        module = side / self._modules
+        win = _odd(min(max(module * 1.5, 5), 41))
+        p = self._roi_params
+        if p.adaptiveThreshWinSizeMin != win:
+            p.adaptiveThreshWinSizeMin = win
+            p.adaptiveThreshWinSizeMax = win
+            self._roi.setDetectorParameters(p)
+        corners, ids, _ = self._roi.detectMarkers(gray[y0:y1, x0:x1])
+        hits = [(i, c + (x0, y0)) for i, c in markers_from_aruco(corners, ids) if marker_id is None or i == marker_id]
+        if not hits:
+            return None
+        centre = predicted.mean(axis=0)
+        return min(hits, key=lambda m: float(np.linalg.norm(m[1].mean(axis=0) - centre)))
 
     def _search_tracks(self, gray: np.ndarray) -> list[tuple[int, np.ndarray]] | None:
         """Markers found in the tracked windows, or None when one was missed (then the caller
@@ -357,35 +408,16 @@ class GateDetector:
         found: list[tuple[int, np.ndarray]] = []
         for track in self._tracks:
             predicted = track.corners + track.velocity
-            lo = predicted.min(axis=0)
-            hi = predicted.max(axis=0)
-            side = float(np.max(hi - lo))
-            grow = max(self.config.roi_margin * side, self.config.roi_min_px / 2.0)
-            x0, y0 = int(max(0, math.floor(lo[0] - grow))), int(max(0, math.floor(lo[1] - grow)))
-            x1, y1 = int(min(w, math.ceil(hi[0] + grow) + 1)), int(min(h, math.ceil(hi[1] + grow) + 1))
-            if x1 - x0 < 16 or y1 - y0 < 16:
-                return None
-            if (x1 - x0) * (y1 - y0) > 0.5 * w * h:
-                return None   # a huge marker: the full search (decimated) is cheaper
-            # the threshold window follows the marker's module size
-            module = side / self._modules
-            win = _odd(min(max(module * 1.5, 5), 41))
-            p = self._roi_params
-            if p.adaptiveThreshWinSizeMin != win:
-                p.adaptiveThreshWinSizeMin = win
-                p.adaptiveThreshWinSizeMax = win
-                self._roi.setDetectorParameters(p)
-            crop = gray[y0:y1, x0:x1]
-            corners, ids, _ = self._roi.detectMarkers(crop)
-            hits = [(i, c + (x0, y0)) for i, c in markers_from_aruco(corners, ids) if i == track.marker_id]
-            if not hits:
-                return None
+            extent = np.ptp(predicted, axis=0) * (1 + 2 * self.config.roi_margin)
+            if extent[0] * extent[1] > 0.5 * w * h:
+                return None   # a huge marker: the (decimated) full search is cheaper
             # the hit nearest the prediction (another gate with the same id may be in the window)
-            centre = predicted.mean(axis=0)
-            marker_id, corners_full = min(hits, key=lambda m: float(np.linalg.norm(m[1].mean(axis=0) - centre)))
-            if any(np.allclose(corners_full, c, atol=2.0) for _, c in found):
+            hit = self._search_window(gray, predicted, track.marker_id)
+            if hit is None:
+                return None
+            if any(np.allclose(hit[1], c, atol=2.0) for _, c in found):
                 continue   # two tracks converged onto one marker
-            found.append((marker_id, self._refine(gray, corners_full)))
+            found.append((hit[0], self._refine(gray, hit[1])))
         return found
 
     def _refine(self, gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
