@@ -15,6 +15,7 @@ import math
 import signal
 import sys
 import threading
+import time
 
 import rclpy
 from geometry_msgs.msg import Twist
@@ -100,6 +101,8 @@ class TelloDriverNode(Node):
 
         self.session = TelloSession(self.config, on_frame=self._on_frame, on_state=self._on_state,
                                     log=_RosLog(self))
+        self._stats_last = (time.monotonic(), 0)
+        self.create_timer(10.0, self._log_stats)
         c = self.config.command
         self.get_logger().info(
             f"tello_driver: drone {c.drone_ip}:{c.command_port}, local {c.local_ip} "
@@ -139,6 +142,21 @@ class TelloDriverNode(Node):
         except (ValueError, TypeError, CalibrationError, FileNotFoundError) as exc:
             raise ConfigError(str(exc)) from exc
         return config, calibration
+
+    def _log_stats(self) -> None:
+        """A line every 10 s: what a user checks first when the video seems slow."""
+        rx = self.session.video_rx
+        if rx is None or not self.session.connected:
+            return
+        now, frames = time.monotonic(), rx.decoder.frames_decoded
+        t0, f0 = self._stats_last
+        self._stats_last = (now, frames)
+        d = rx.decoder
+        self.get_logger().info(
+            f"video {(frames - f0) / (now - t0):.1f} fps, decode {1000 * d.decode_time_s / max(1, frames):.1f} "
+            f"ms/frame, {d.decode_errors} decode errors; state {self.session.state_rx.malformed} malformed; "
+            f"ignored from other hosts: {rx.ignored_datagrams} video, {self.session.state_rx.ignored} state, "
+            f"{self.session.commander.ignored_datagrams} replies")
 
     # ---- callbacks -------------------------------------------------------------------------
     def _on_cmd_vel(self, msg: Twist) -> None:

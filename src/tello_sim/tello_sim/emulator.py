@@ -62,6 +62,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="sim seconds per wall second (the protocol's timeouts stay wall time)")
     ap.add_argument("--image-latency", type=float, default=0.0,
                     help="extra sim camera latency, s, on top of encode+network (default 0)")
+    ap.add_argument("--fps", type=float, default=30.0, help="video frame rate (the Tello: 30)")
+    ap.add_argument("--render-rate", type=float, default=30.0,
+                    help="sim camera renders per second; the stream stays at --fps, repeating the "
+                         "newest render (lower it on a loaded machine)")
     ap.add_argument("--no-video", action="store_true", help="ignore streamon: no rendering")
     ap.add_argument("--stamp-frames", action="store_true",
                     help="draw the encode time as a corner barcode (the video benchmark)")
@@ -75,6 +79,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ap.error("--realtime-factor must be within 0.05..20")
     if not (math.isfinite(args.image_latency) and 0 <= args.image_latency <= 2):
         ap.error("--image-latency must be within 0..2 s")
+    for name in ("fps", "render_rate"):
+        if not (math.isfinite(getattr(args, name)) and 1 <= getattr(args, name) <= 60):
+            ap.error(f"--{name.replace('_', '-')} must be within 1..60")
     if args.seed < 0:
         ap.error("--seed must be >= 0")
     try:
@@ -110,6 +117,7 @@ class Emulator:
         calibration = load_calibration(camera)
         self.video_enabled = not args.no_video
         config = SimConfig(lighting=args.lighting, seed=args.seed, image_latency_s=args.image_latency,
+                           image_rate_hz=args.render_rate,
                            render=self.video_enabled, motion_blur=not args.no_noise,
                            noise=not args.no_noise)
         self.world = SimWorld(self.track, calibration, config)
@@ -140,9 +148,9 @@ class Emulator:
         if self.video is None:
             from .emulator_video import EncoderConfig, H264Encoder, VideoStreamer
             cal = self.world.calibration
-            encoder = H264Encoder(EncoderConfig(width=cal.width, height=cal.height,
-                                                fps=self.world.config.image_rate_hz))
-            self.video = VideoStreamer(self.out_sock, encoder, stamp_frames=self.args.stamp_frames)
+            encoder = H264Encoder(EncoderConfig(width=cal.width, height=cal.height, fps=self.args.fps))
+            self.video = VideoStreamer(self.out_sock, encoder, fps=self.args.fps,
+                                       stamp_frames=self.args.stamp_frames)
         self.video.set_target((self.host_ip, self.args.video_port))
 
     def _on_datagram(self, data: bytes, address: tuple[str, int]) -> None:
@@ -226,7 +234,8 @@ class Emulator:
             video = ""
             if self.video is not None:
                 v = self.video
-                video = (f"; video {v.frames_sent} frames sent, {v.frames_skipped} skipped, encode "
+                video = (f"; video {v.frames_sent} frames sent ({v.frames_repeated} repeats, "
+                         f"{v.frames_late} late), encode "
                          f"{1000 * v.encode_time_s / max(1, v.frames_sent):.1f} ms/frame")
             _log.info(f"stopped; drone {self.world.state.status}{video}")
         return 0

@@ -89,23 +89,26 @@ class H264Encoder:
 
 
 class VideoStreamer:
-    """A thread: takes the newest frame handed in, stamps, encodes and sends it.
+    """A thread that streams at a fixed frame rate, as a camera does: every 1/fps it encodes the
+    newest image handed in (again, if the sim has not rendered a new one since: the renderer
+    may run slower than the stream, e.g. --render-rate on a loaded machine) and sends it.
+    Nothing is queued, so encoding can never make the stream lag behind the sim."""
 
-    Newest-frame-wins on the input too: if encoding ever falls behind the sim, frames are
-    skipped rather than queued (a real Tello drops frames rather than lag further)."""
-
-    def __init__(self, sock: socket.socket, encoder: H264Encoder, stamp_frames: bool = False,
-                 max_datagram: int = MAX_DATAGRAM) -> None:
+    def __init__(self, sock: socket.socket, encoder: H264Encoder, fps: float = 30.0,
+                 stamp_frames: bool = False, max_datagram: int = MAX_DATAGRAM) -> None:
         self._sock = sock
         self._encoder = encoder
+        self.period_s = 1.0 / fps
         self.stamp_frames = stamp_frames
         self.max_datagram = max_datagram
         self._cond = threading.Condition()
-        self._pending: np.ndarray | None = None
+        self._image: np.ndarray | None = None
+        self._fresh = False
         self._target: tuple[str, int] | None = None
         self._stop = False
         self.frames_sent = 0
-        self.frames_skipped = 0
+        self.frames_repeated = 0
+        self.frames_late = 0
         self.bytes_sent = 0
         self.encode_time_s = 0.0
         self._thread = threading.Thread(target=self._run, name="emulator-video", daemon=True)
@@ -114,43 +117,53 @@ class VideoStreamer:
     def set_target(self, target: tuple[str, int] | None) -> None:
         with self._cond:
             self._target = target
+            self._cond.notify()
 
     def submit(self, image: np.ndarray) -> None:
         with self._cond:
-            if self._target is None:
-                return
-            if self._pending is not None:
-                self.frames_skipped += 1
-            self._pending = image
-            self._cond.notify()
+            self._image = image
+            self._fresh = True
 
     def _run(self) -> None:
+        next_t = time.monotonic()
         while True:
             with self._cond:
-                while self._pending is None and not self._stop:
-                    self._cond.wait()
+                while not self._stop and (self._target is None or self._image is None):
+                    self._cond.wait(0.1)
+                    next_t = time.monotonic()
                 if self._stop:
                     return
-                image, self._pending = self._pending, None
-                target = self._target
-            if target is None:
-                continue
-            if self.stamp_frames:
-                image = image.copy()
-                # wall-clock microseconds at encode start (mod 2^48): the benchmark compares
-                # it with the driver's image stamp, which is wall clock at decode
-                stamp_barcode(image, int(time.time() * 1e6) % (1 << BARCODE_BITS))
-            started = time.perf_counter()
-            data = self._encoder.encode(image)
-            self.encode_time_s += time.perf_counter() - started
-            for chunk in packetise(data, self.max_datagram):
-                try:
-                    self._sock.sendto(chunk, target)
-                except OSError as exc:      # nobody listening yet: like radio into the void
-                    _log.debug("video sendto %s failed: %s", target, exc)
-                    break
-                self.bytes_sent += len(chunk)
-            self.frames_sent += 1
+                wait = next_t - time.monotonic()
+                if wait > 0:
+                    self._cond.wait(wait)
+                    continue
+                image, target = self._image, self._target
+                if not self._fresh:
+                    self.frames_repeated += 1
+                self._fresh = False
+            next_t += self.period_s
+            if next_t < time.monotonic():         # behind (load): skip, never burst
+                self.frames_late += 1
+                next_t = time.monotonic() + self.period_s
+            self._send(image, target)
+
+    def _send(self, image: np.ndarray, target: tuple[str, int]) -> None:
+        if self.stamp_frames:
+            image = image.copy()
+            # wall-clock microseconds at encode start (mod 2^48): the benchmark compares it with
+            # the driver's image stamp, which is the wall clock at decode
+            stamp_barcode(image, int(time.time() * 1e6) % (1 << BARCODE_BITS))
+        started = time.perf_counter()
+        data = self._encoder.encode(image)
+        self.encode_time_s += time.perf_counter() - started
+        for chunk in packetise(data, self.max_datagram):
+            try:
+                self._sock.sendto(chunk, target)
+            except OSError as exc:      # nobody listening yet: like radio into the void
+                _log.debug("video sendto %s failed: %s", target, exc)
+                break
+            self.bytes_sent += len(chunk)
+        self.frames_sent += 1
 
     def close(self) -> None:
         with self._cond:
