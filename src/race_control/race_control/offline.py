@@ -1,0 +1,123 @@
+"""A whole race without ROS: SimWorld (dynamics, renderer, referee) -> GateDetector -> strategy
+-> rc, in lock-step sim time. For tuning gains quickly and reproducibly; the ROS graph (tello-race
+sim) runs the same cores, with real DDS and processes in between.
+
+    python -m race_control.offline --track three_gates.yaml --strategy gate_frame --seed 1
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+
+@dataclass
+class OfflineResult:
+    events: list[dict] = field(default_factory=list)
+    phases: list[tuple[float, str]] = field(default_factory=list)
+    trajectory: list[tuple[float, float, float, float]] = field(default_factory=list)
+    gates_total: int = 0
+    wall_s: float = 0.0
+    sim_s: float = 0.0
+
+    @property
+    def gates_passed(self) -> int:
+        return sum(1 for e in self.events if e["type"] == "gate_passed")
+
+    @property
+    def collisions(self) -> int:
+        return sum(1 for e in self.events if e["type"] == "collision")
+
+    @property
+    def lap_time_s(self) -> float | None:
+        return next((e.get("lap_time_s") for e in self.events if e["type"] == "finished"), None)
+
+    @property
+    def crashed(self) -> bool:
+        return any(e["type"] == "crash" for e in self.events)
+
+
+def fly_offline(track_file: str, strategy: str, params: Mapping[str, Any] | None = None, *,
+                lighting: str = "daylight", seed: int = 1, timeout_s: float = 90.0,
+                rate_hz: float = 30.0, render: bool = True) -> OfflineResult:
+    from gate_perception.detector import DetectorConfig, GateDetector
+    from gate_perception.track_geometry import geometry_from_track
+    from tello_driver.calibration import load_calibration
+    from tello_driver.paths import default_camera_file, params_dir, resolve_param_path
+    from tello_driver.rc_mapping import twist_to_rc
+    from tello_sim.track import load_track
+    from tello_sim.world import SimConfig, SimWorld
+
+    from .strategies import make_strategy, observation_from_optical, parameters_from_yaml
+    from .strategies.base import quaternion_to_matrix
+
+    values = parameters_from_yaml(params_dir() / "race_controller.yaml")
+    values.update(params or {})
+    track_path = resolve_param_path(track_file, "tracks")
+    track = load_track(track_path)
+    calib = load_calibration(default_camera_file())
+    world = SimWorld(track, calib, SimConfig(lighting=lighting, seed=seed, render=render))
+    dictionary, by_id = geometry_from_track(str(track_path))
+    detector = GateDetector(DetectorConfig(dictionary=dictionary, geometry_by_id=by_id, only_known_ids=True),
+                            calib.camera_matrix, calib.distortion)
+    s = make_strategy(strategy, values, gates_total=len(track.gates))
+    out = OfflineResult(gates_total=len(track.gates))
+    wall0 = time.monotonic()
+    world.takeoff()
+    dt = 1.0 / rate_hz
+    while world.t < 6.0 and world.state.status != "flying":
+        world.step(dt)
+        world.pop_frames()
+    t_start = world.t
+    s.reset(world.t)
+    while world.t - t_start < timeout_s:
+        gate = None
+        for frame in world.pop_frames():
+            if frame.image is None:
+                continue
+            result = detector.detect(frame.image)
+            if result.chosen is not None:
+                q = result.chosen.quaternion_xyzw()
+                gate = observation_from_optical(frame.stamp_s, np.asarray(result.chosen.position_m),
+                                                quaternion_to_matrix(*q))
+        cmd = s.step(gate, world.t)
+        world.set_rc(twist_to_rc(cmd.forward_mps, cmd.left_mps, cmd.up_mps, cmd.yaw_rate_radps))
+        world.step(dt)
+        p = world.state.position
+        out.trajectory.append((world.t, float(p[0]), float(p[1]), float(p[2])))
+        out.events.extend(world.pop_events())
+        if any(e["type"] in ("finished", "crash") for e in out.events) or s.done:
+            break
+    out.phases = list(s.transitions)
+    out.wall_s = time.monotonic() - wall0
+    out.sim_s = world.t - t_start
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--track", default="three_gates.yaml")
+    p.add_argument("--strategy", default="drone_frame")
+    p.add_argument("--lighting", default="daylight")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--timeout", type=float, default=90.0)
+    p.add_argument("--param", action="append", default=[], help="k=v (YAML value)")
+    a = p.parse_args(argv)
+    import yaml
+    params = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.param)}
+    r = fly_offline(a.track, a.strategy, params, lighting=a.lighting, seed=a.seed, timeout_s=a.timeout)
+    print(json.dumps({"gates": f"{r.gates_passed}/{r.gates_total}", "collisions": r.collisions,
+                      "lap_time_s": r.lap_time_s, "crashed": r.crashed, "sim_s": round(r.sim_s, 1),
+                      "wall_s": round(r.wall_s, 1),
+                      "passes": [(e["gate"], e["offset_m"]) for e in r.events if e["type"] == "gate_passed"],
+                      "phases": [ph for _, ph in r.phases][:40]}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
