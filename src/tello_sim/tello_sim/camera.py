@@ -27,8 +27,8 @@ import numpy as np
 
 from tello_driver.calibration import CameraCalibration
 
-from .render_textures import (ceiling_texture, floor_texture, marker_plate_levels, plate_cells,
-                              wall_texture)
+from .render_textures import (ceiling_texture, floor_texture, marker_cells, marker_plate_levels,
+                              plate_cells, wall_texture)
 from .track import Gate, Track
 
 
@@ -48,11 +48,11 @@ class LightingPreset:
 LIGHTING_PRESETS: dict[str, LightingPreset] = {
     # bright, neutral-to-cool light; short exposure, little noise
     "daylight": LightingPreset("daylight", brightness=1.0, colour_gain_bgr=(1.03, 1.0, 0.97),
-                               gamma=1.0, black_level=4.0, noise_sigma=2.0, exposure_s=0.006,
+                               gamma=1.0, black_level=4.0, noise_sigma=2.0, exposure_s=0.005,
                                vignetting=0.10),
     # indoor lamps: dimmer and warmer; the sensor exposes longer and amplifies more (noisier)
     "artificial": LightingPreset("artificial", brightness=0.62, colour_gain_bgr=(0.78, 0.95, 1.12),
-                                 gamma=1.1, black_level=6.0, noise_sigma=7.0, exposure_s=0.018,
+                                 gamma=1.1, black_level=6.0, noise_sigma=7.0, exposure_s=0.012,
                                  vignetting=0.22),
 }
 
@@ -68,6 +68,9 @@ ROOM_HEIGHT_M = 3.0
 GATE_COLOUR_BGR = (20, 110, 245)     # orange
 PLATE_BACK_BGR = (200, 200, 200)     # back of the marker plate, seen from the exit side
 CANVAS_FILL_BGR = (40, 40, 40)       # only visible with the camera outside the room
+
+# distortion maps depend only on the calibration and take a few hundred ms: share them
+_DISTORTION_CACHE: dict[tuple, tuple] = {}
 
 
 def _rot_x(a: float) -> np.ndarray:
@@ -178,14 +181,26 @@ class CameraRenderer:
         self.motion_blur = motion_blur
         self.noise = noise
         self.width, self.height = int(calibration.width), int(calibration.height)
-        self._rng = np.random.default_rng(seed)
+        # independent streams, so switching noise off does not change the room's textures
+        self._scene_rng = np.random.default_rng([int(seed), 0])
+        self._rng = np.random.default_rng([int(seed), 1])
         self._build_distortion_maps()
-        self._build_scene()
         self._build_photometry()
+        self._build_scene()
 
     # ---- construction -------------------------------------------------------------------
 
     def _build_distortion_maps(self) -> None:
+        key = (self.width, self.height,
+               np.asarray(self.calibration.camera_matrix, float).tobytes(),
+               np.asarray(self.calibration.distortion, float).tobytes())
+        if key not in _DISTORTION_CACHE:
+            _DISTORTION_CACHE.clear()            # one calibration per process in practice
+            _DISTORTION_CACHE[key] = self._compute_distortion_maps()
+        (self.distortion_residual_px, self.canvas_size, self.canvas_k, self.room_size, self.room_k,
+         self._map1, self._map2, self._clip_planes) = _DISTORTION_CACHE[key]
+
+    def _compute_distortion_maps(self) -> tuple:
         """For each sensor pixel, the pinhole-canvas pixel its ray lands on (the inverse of the
         lens distortion), found by iterative undistortion and checked by re-projection."""
         k = np.asarray(self.calibration.camera_matrix, float)
@@ -195,10 +210,13 @@ class CameraRenderer:
         pix = np.stack([us.ravel(), vs.ravel()], axis=1).reshape(-1, 1, 2)
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
         norm = cv2.undistortPoints(pix, k, d, criteria=criteria).reshape(-1, 2)
-        # the iteration can fail to converge for strong distortion; check it did
-        rays = np.hstack([norm, np.ones((len(norm), 1))])
+        # the iteration can fail to converge for strong distortion; check it did, on a grid
+        # every 4 px plus the image border (where distortion is strongest)
+        check = ((vs % 4 == 0) & (us % 4 == 0)) | (us == 0) | (vs == 0) | (us == w - 1) | (vs == h - 1)
+        idx = np.flatnonzero(check.ravel())
+        rays = np.hstack([norm[idx], np.ones((len(idx), 1))])
         back, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), k, d)
-        self.distortion_residual_px = float(np.max(np.abs(back.reshape(-1, 2) - pix.reshape(-1, 2))))
+        self.distortion_residual_px = float(np.max(np.abs(back.reshape(-1, 2) - pix.reshape(-1, 2)[idx])))
         if not self.distortion_residual_px < 0.05:
             raise ValueError(f"lens distortion of the calibration cannot be inverted over the image "
                              f"(re-projection error {self.distortion_residual_px:.3f} px)")
@@ -209,10 +227,18 @@ class CameraRenderer:
         pad_t = max(0, int(math.ceil(-ideal_v.min())) + 2)
         pad_r = max(0, int(math.ceil(ideal_u.max() - (w - 1))) + 2)
         pad_b = max(0, int(math.ceil(ideal_v.max() - (h - 1))) + 2)
+        pad_r += (w + pad_l + pad_r) % 2     # even canvas: the half-resolution room layer
+        pad_b += (h + pad_t + pad_b) % 2     # upsamples onto it exactly 2x
         self.canvas_size = (w + pad_l + pad_r, h + pad_t + pad_b)
         self.canvas_k = k.copy()
         self.canvas_k[0, 2] += pad_l
         self.canvas_k[1, 2] += pad_t
+        # the room (floor, walls, ceiling) is painted at half resolution: it is background,
+        # its textures carry no finer detail at flight distances, and it is most of the pixels
+        self.room_size = (self.canvas_size[0] // 2, self.canvas_size[1] // 2)
+        self.room_k = self.canvas_k.copy()
+        self.room_k[:2, :2] /= 2.0
+        self.room_k[:2, 2] = (self.canvas_k[:2, 2] + 0.5) / 2.0 - 0.5
         map_x = (ideal_u + pad_l).reshape(h, w).astype(np.float32)
         map_y = (ideal_v + pad_t).reshape(h, w).astype(np.float32)
         self._map1, self._map2 = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
@@ -231,16 +257,19 @@ class CameraRenderer:
             [0.0, 1.0, top, 0.0],
             [0.0, -1.0, bottom, 0.0],
         ])
+        return (self.distortion_residual_px, self.canvas_size, self.canvas_k, self.room_size,
+                self.room_k, self._map1, self._map2, self._clip_planes)
 
     def _build_scene(self) -> None:
-        rng = self._rng
+        rng = self._scene_rng
+        lit = self._apply_lighting
         pts = np.array([g.position[:2] for g in self.track.gates] + [self.track.start_position[:2]])
         lo = pts.min(axis=0) - ROOM_MARGIN_M
         hi = pts.max(axis=0) + ROOM_MARGIN_M
         self.room_min, self.room_max = lo, hi
         size = hi - lo
         # texture resolution: fine enough close up, bounded for huge tracks
-        floor_res = max(0.01, float(size.max()) / 4096)
+        floor_res = max(0.005, float(size.max()) / 4096)
         wall_res = max(0.02, float(size.max()) / 4096)
         z_top = ROOM_HEIGHT_M
         x0, y0 = lo
@@ -249,9 +278,9 @@ class CameraRenderer:
         quads: list[_TexturedQuad] = []
         # floor: texture top-left at (x0, y1) so columns run +x and rows run -y (seen from above)
         quads.append(_TexturedQuad(np.array([x0, y1, 0.0]), ex, -ey, size[0], size[1],
-                                   [floor_texture(rng, (size[0], size[1]), floor_res)]))
+                                   _mip_levels(lit(floor_texture(rng, (size[0], size[1]), floor_res)), 3)))
         quads.append(_TexturedQuad(np.array([x0, y0, z_top]), ex, ey, size[0], size[1],
-                                   [ceiling_texture(rng, (size[0], size[1]), wall_res)]))
+                                   [lit(ceiling_texture(rng, (size[0], size[1]), wall_res))]))
         # four walls, textures seen from inside, row 0 at the top
         walls = [
             (np.array([x1, y1, z_top]), -ey, size[1]),   # far wall (x = x1), seen looking +x
@@ -261,7 +290,7 @@ class CameraRenderer:
         ]
         for origin, axis_u, length in walls:
             quads.append(_TexturedQuad(origin, axis_u, -ez, length, z_top,
-                                       [wall_texture(rng, length, z_top, wall_res)]))
+                                       [lit(wall_texture(rng, length, z_top, wall_res))]))
         self._room = quads
         # gates: bars as solid quads in the gate plane, plate as a textured quad on the
         # approach face (it sits in the gate plane and is painted after the bars)
@@ -270,7 +299,7 @@ class CameraRenderer:
         for gate in self.track.gates:
             key = (gate.marker_dictionary, gate.marker_id)
             if key not in plates:
-                plates[key] = marker_plate_levels(*key)
+                plates[key] = [lit(level) for level in marker_plate_levels(*key)]
             h = gate.outer_size / 2.0
             bw = gate.bar_width
             r, u = gate.right, gate.up
@@ -281,11 +310,15 @@ class CameraRenderer:
                                  c + r1 * r + u1 * u, c + r0 * r + u1 * u])
             bars = [rect(-h, h, h - bw, h), rect(-h, h, -h, -h + bw),
                     rect(-h, -h + bw, -h + bw, h - bw), rect(h - bw, h, -h + bw, h - bw)]
-            plate_m = gate.marker_size * plate_cells(gate.marker_dictionary) / (
-                plate_cells(gate.marker_dictionary) - 2)
+            plate_m = gate.marker_size * plate_cells(gate.marker_dictionary) / marker_cells(
+                gate.marker_dictionary)
             origin = gate.marker_center - r * plate_m / 2 + u * plate_m / 2
             plate = _TexturedQuad(origin, r, -u, plate_m, plate_m, plates[key])
             self._gates.append((gate, bars, plate))
+        self._gate_colour = tuple(int(v) for v in lit(np.array([[GATE_COLOUR_BGR]], np.uint8))[0, 0])
+        self._plate_back_colour = tuple(int(v) for v in lit(np.array([[PLATE_BACK_BGR]], np.uint8))[0, 0])
+        self._room_template = np.empty((self.room_size[1], self.room_size[0], 3), np.uint8)
+        self._room_template[:] = CANVAS_FILL_BGR
 
     def _build_photometry(self) -> None:
         p = self.lighting
@@ -295,6 +328,8 @@ class CameraRenderer:
             y = 255.0 * p.brightness * p.colour_gain_bgr[ch] * np.power(x, p.gamma) + p.black_level
             lut[:, 0, ch] = np.clip(np.round(y), 0, 255).astype(np.uint8)
         self._lut = lut
+        # the preset's brightness, colour cast and tone curve act on the scene radiance, so they
+        # are baked into the textures once instead of costing a LUT pass per frame
         w, h = self.width, self.height
         k = self.calibration.camera_matrix
         us, vs = np.meshgrid((np.arange(w) - k[0, 2]) / k[0, 0], (np.arange(h) - k[1, 2]) / k[1, 1])
@@ -305,13 +340,17 @@ class CameraRenderer:
         # a small bank of noise fields, cropped at a random offset each frame: independent-looking
         # noise per frame for the price of an addition
         self._noise_pad = 32
+        self._noise_bank = []
         if self.noise and p.noise_sigma > 0:
-            self._noise_bank = [
-                np.round(self._rng.standard_normal((h + self._noise_pad, w + self._noise_pad, 3),
-                                                   dtype=np.float32) * p.noise_sigma).astype(np.int16)
-                for _ in range(3)]
-        else:
-            self._noise_bank = []
+            for _ in range(3):
+                field = np.empty((h + self._noise_pad, w + self._noise_pad, 3), np.int16)
+                # OpenCV's generator is ~10x faster than numpy's normal; seed it from ours
+                cv2.setRNGSeed(int(self._rng.integers(1, 2 ** 31)))
+                cv2.randn(field, 0.0, p.noise_sigma)
+                self._noise_bank.append(field)
+
+    def _apply_lighting(self, texture: np.ndarray) -> np.ndarray:
+        return cv2.LUT(texture, self._lut)
 
     # ---- rendering ---------------------------------------------------------------------
 
@@ -333,27 +372,26 @@ class CameraRenderer:
                 raise ValueError(f"{name} must be finite, got {value!r}")
         r, t = world_to_optical(position, yaw_rad, roll_rad, pitch_rad, self.camera_pitch_rad,
                                 self.camera_offset_m)
-        cw, ch = self.canvas_size
-        canvas = np.empty((ch, cw, 3), np.uint8)
-        canvas[:] = CANVAS_FILL_BGR
+        room = self._room_template.copy()
         for quad in self._room:
-            self._draw_textured(canvas, quad, r, t)
+            self._draw_textured(room, self.room_k, quad, r, t)
+        canvas = cv2.resize(room, self.canvas_size, interpolation=cv2.INTER_LINEAR)
+        k = self.canvas_k
         cam_world = -r.T @ t
         order = sorted(self._gates, key=lambda g: -float(np.linalg.norm(g[0].position - cam_world)))
         for gate, bars, plate in order:
             for bar in bars:
-                self._draw_solid(canvas, bar, r, t, GATE_COLOUR_BGR)
+                self._draw_solid(canvas, k, bar, r, t, self._gate_colour)
             if (cam_world - gate.marker_center) @ gate.normal < 0:   # on the approach side
-                self._draw_textured(canvas, plate, r, t, antialias=True)
+                self._draw_textured(canvas, k, plate, r, t, antialias=True)
             else:
-                self._draw_solid(canvas, plate.corners(), r, t, PLATE_BACK_BGR)
+                self._draw_solid(canvas, k, plate.corners(), r, t, self._plate_back_colour)
         image = cv2.remap(canvas, self._map1, self._map2, cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_REPLICATE)
         if self.motion_blur:
             blur = self.blur_vector_px(position, yaw_rad, roll_rad, pitch_rad, velocity,
                                        yaw_rate_radps)
             image = _directional_blur(image, blur)
-        image = cv2.LUT(image, self._lut)
         image = cv2.multiply(image, self._vignette, scale=1.0 / 255.0)
         if self._noise_bank:
             i = int(self._rng.integers(len(self._noise_bank)))
@@ -389,36 +427,57 @@ class CameraRenderer:
             ends.append(np.array([self.canvas_k[0, 0] * q[0] / q[2], self.canvas_k[1, 1] * q[1] / q[2]]))
         return ends[1] - ends[0]
 
-    def _project(self, cam_points: np.ndarray) -> np.ndarray:
-        k = self.canvas_k
+    @staticmethod
+    def _level_for_footprint(k: np.ndarray, quad: _TexturedQuad, r: np.ndarray, t: np.ndarray
+                             ) -> np.ndarray:
+        """Mip level for a large plane: texels no finer than 1.5x the footprint of a pixel at
+        the plane's nearest visible point (there the texture matters most; farther away a
+        coarser level would do, but a plane gets one level)."""
+        normal = np.cross(quad.axis_u, quad.axis_v)
+        cam_world = -r.T @ t
+        plane_dist = abs(float((cam_world - quad.origin) @ normal))
+        foot = r @ (cam_world - plane_dist * normal * np.sign((cam_world - quad.origin) @ normal)) + t
+        cam = quad.corners() @ r.T + t
+        nearest = float(np.min(np.linalg.norm(cam, axis=1)))
+        if foot[2] > NEAR_M and abs(foot[0]) < foot[2] and abs(foot[1]) < foot[2]:
+            nearest = plane_dist                      # looking at the plane's closest point
+        footprint = max(nearest, NEAR_M) / k[0, 0]
+        chosen = quad.levels[0]
+        for level in quad.levels:
+            if quad.size_u_m / level.shape[1] <= 1.5 * footprint:
+                chosen = level
+        return chosen
+
+    @staticmethod
+    def _project(k: np.ndarray, cam_points: np.ndarray) -> np.ndarray:
         return np.stack([k[0, 0] * cam_points[:, 0] / cam_points[:, 2] + k[0, 2],
                          k[1, 1] * cam_points[:, 1] / cam_points[:, 2] + k[1, 2]], axis=1)
 
-    def _clip_project(self, world_points: np.ndarray, r: np.ndarray, t: np.ndarray
-                      ) -> np.ndarray | None:
+    def _clip_project(self, k: np.ndarray, world_points: np.ndarray, r: np.ndarray,
+                      t: np.ndarray) -> np.ndarray | None:
         cam = world_points @ r.T + t
         poly = _clip_polygon(cam, self._clip_planes)
         if len(poly) < 3:
             return None
-        return self._project(poly)
+        return self._project(k, poly)
 
-    def _draw_solid(self, canvas: np.ndarray, corners: np.ndarray, r: np.ndarray, t: np.ndarray,
-                    colour: tuple[int, int, int]) -> None:
-        pix = self._clip_project(corners, r, t)
+    def _draw_solid(self, canvas: np.ndarray, k: np.ndarray, corners: np.ndarray, r: np.ndarray,
+                    t: np.ndarray, colour: tuple[int, int, int]) -> None:
+        pix = self._clip_project(k, corners, r, t)
         if pix is None:
             return
         cv2.fillConvexPoly(canvas, np.round(pix * 16).astype(np.int32), colour, cv2.LINE_AA, 4)
 
-    def _draw_textured(self, canvas: np.ndarray, quad: _TexturedQuad, r: np.ndarray,
-                       t: np.ndarray, antialias: bool = False) -> None:
+    def _draw_textured(self, canvas: np.ndarray, k: np.ndarray, quad: _TexturedQuad,
+                       r: np.ndarray, t: np.ndarray, antialias: bool = False) -> None:
         """Paint a textured quad. antialias (for markers): pick the mip level and supersample so
         edges get coverage-weighted values, which keeps sub-pixel corner positions exact (plain
         bilinear sampling of a minified texture snaps edges to whole pixels)."""
         corners = quad.corners()
-        pix = self._clip_project(corners, r, t)
+        pix = self._clip_project(k, corners, r, t)
         if pix is None:
             return
-        cw, ch = self.canvas_size
+        ch, cw = canvas.shape[:2]
         x0 = max(0, int(math.floor(pix[:, 0].min())))
         y0 = max(0, int(math.floor(pix[:, 1].min())))
         x1 = min(cw, int(math.ceil(pix[:, 0].max())) + 1)
@@ -428,11 +487,13 @@ class CameraRenderer:
         w, h = x1 - x0, y1 - y0
         ss = 1
         texture = quad.levels[0]
+        if not antialias and len(quad.levels) > 1:
+            texture = self._level_for_footprint(k, quad, r, t)
         if antialias:
             ss = 4 if max(w, h) < 100 else 2
             cam = corners @ r.T + t
             if np.all(cam[:, 2] > NEAR_M):
-                full = self._project(cam)
+                full = self._project(k, cam)
                 edge = max(float(np.linalg.norm(full[i] - full[(i + 1) % 4])) for i in range(4))
                 # finest level that is magnified on the supersampled grid (<= 1 texel per sample)
                 texture = quad.levels[-1]
@@ -450,7 +511,7 @@ class CameraRenderer:
         # canvas pixel (x, y) -> supersampled ROI pixel ((x - x0 + 0.5) * ss - 0.5, ...)
         to_roi = np.array([[ss, 0.0, (0.5 - x0) * ss - 0.5], [0.0, ss, (0.5 - y0) * ss - 0.5],
                            [0.0, 0.0, 1.0]])
-        hom = to_roi @ self.canvas_k @ plane
+        hom = to_roi @ k @ plane
         if abs(np.linalg.det(hom)) < 1e-12 * np.abs(hom).max() ** 3:
             return   # plane seen edge-on
         warped = cv2.warpPerspective(texture, hom, (w * ss, h * ss), flags=cv2.INTER_LINEAR,
@@ -466,6 +527,16 @@ class CameraRenderer:
         alpha = cv2.resize(mask, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)[..., None]
         blend = roi.astype(np.float32) + (warped.astype(np.float32) - roi) * (alpha / 255.0)
         roi[:] = np.round(blend).astype(np.uint8)
+
+
+def _mip_levels(texture: np.ndarray, count: int) -> list[np.ndarray]:
+    levels = [texture]
+    for _ in range(count - 1):
+        h, w = levels[-1].shape[:2]
+        if min(h, w) < 4:
+            break
+        levels.append(cv2.resize(levels[-1], (w // 2, h // 2), interpolation=cv2.INTER_AREA))
+    return levels
 
 
 def _line_kernel(dx: float, dy: float) -> np.ndarray:

@@ -5,6 +5,8 @@ Textures are BGR uint8 "albedo" images; the lighting preset is applied to the fi
 """
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -21,9 +23,9 @@ def value_noise(rng: np.random.Generator, height: int, width: int,
 
 
 def _to_bgr(base_bgr: tuple[float, float, float], shade: np.ndarray) -> np.ndarray:
-    """base colour times a per-pixel shade (1 = base)."""
-    img = shade[..., None] * np.asarray(base_bgr, np.float32)[None, None, :]
-    return np.clip(img, 0, 255).astype(np.uint8)
+    """base colour times a per-pixel shade (1 = base), saturated to uint8."""
+    shade = np.maximum(shade.astype(np.float32, copy=False), 0.0)
+    return cv2.merge([cv2.convertScaleAbs(shade, alpha=float(c)) for c in base_bgr])
 
 
 def floor_texture(rng: np.random.Generator, size_m: tuple[float, float], m_per_px: float,
@@ -39,7 +41,7 @@ def floor_texture(rng: np.random.Generator, size_m: tuple[float, float], m_per_p
     xs = (np.arange(w) * m_per_px / tile_m).astype(np.int32)
     ys = (np.arange(h) * m_per_px / tile_m).astype(np.int32)
     shade = tone[ys[:, None], xs[None, :]]
-    shade = shade + 0.22 * value_noise(rng, h, w, ((64, 0.5), (16, 0.35), (4, 0.25)))
+    shade = shade + 0.22 * value_noise(rng, h, w, ((128, 0.5), (32, 0.35), (8, 0.25), (2, 0.25)))
     grout_px = max(1, int(round(0.012 / m_per_px)))
     gx = (np.arange(w) % max(1, int(round(tile_m / m_per_px)))) < grout_px
     gy = (np.arange(h) % max(1, int(round(tile_m / m_per_px)))) < grout_px
@@ -98,27 +100,44 @@ def ceiling_texture(rng: np.random.Generator, size_m: tuple[float, float], m_per
     return img
 
 
-def marker_plate_levels(dictionary_name: str, marker_id: int, cell_px: int = 40,
+# White quiet zone around each marker, in marker cells. ArUco drops a candidate lying within
+# minMarkerDistanceRate (0.125 by default) x its perimeter of another one, so with a one-cell
+# margin the outline of the white plate itself "shadows" the marker and at some distances the
+# marker is never decoded (measured: half the seeds fail at 0.5 m). Two cells (for 4x4 and 5x5
+# markers) fix that; the plate then overhangs the gate frame by a few millimetres, as a printed
+# sheet taped to a frame would.
+def quiet_zone_cells(dictionary_name: str) -> int:
+    cells = marker_cells(dictionary_name)
+    return max(2, int(round(0.125 * 4 * cells / math.sqrt(2.0))))
+
+
+def marker_plate_levels(dictionary_name: str, marker_id: int, cell_px: int = 32,
                         min_cell_px: int = 2) -> list[np.ndarray]:
-    """ArUco marker with a white quiet zone of one cell on each side, as BGR texture mip levels
-    (finest first, each half the previous). The plate spans (bits + 4) cells; the marker
-    (black border to black border) the central (bits + 2) cells."""
+    """ArUco marker with a white quiet zone of quiet_zone_cells() on each side, as BGR texture mip
+    levels (finest first, each half the previous). The plate spans plate_cells() cells; the
+    marker (black border to black border) the central (bits + 2) cells."""
     dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary_name))
     cells = int(dictionary.markerSize) + 2
     marker = cv2.aruco.generateImageMarker(dictionary, marker_id, cells * cell_px)
-    plate = cv2.copyMakeBorder(marker, cell_px, cell_px, cell_px, cell_px,
-                               cv2.BORDER_CONSTANT, value=255)
+    quiet = quiet_zone_cells(dictionary_name)
+    q = quiet * cell_px
+    plate = cv2.copyMakeBorder(marker, q, q, q, q, cv2.BORDER_CONSTANT, value=255)
     plate = cv2.cvtColor(plate, cv2.COLOR_GRAY2BGR)
     levels = [plate]
     c = cell_px
     while c // 2 >= min_cell_px:
         c //= 2
-        side = (cells + 2) * c
+        side = (cells + 2 * quiet) * c
         levels.append(cv2.resize(plate, (side, side), interpolation=cv2.INTER_AREA))
     return levels
 
 
+def marker_cells(dictionary_name: str) -> int:
+    """Cells across the marker, black border to black border."""
+    dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary_name))
+    return int(dictionary.markerSize) + 2
+
+
 def plate_cells(dictionary_name: str) -> int:
     """Cells across the whole plate (marker bits + black border + quiet zone)."""
-    dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, dictionary_name))
-    return int(dictionary.markerSize) + 4
+    return marker_cells(dictionary_name) + 2 * quiet_zone_cells(dictionary_name)
