@@ -11,8 +11,10 @@ CAMERA_FRAME = "camera_optical_frame"
 
 
 def stamp_from_seconds(t: float) -> Time:
-    sec = int(t // 1)
-    return Time(sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+    # round once in nanoseconds, then split: rounding the fraction alone turned 7.9999999999 into
+    # 7 s + 0 ns (a stamp one second early)
+    sec, nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def seconds_from_stamp(stamp: Time) -> float:
