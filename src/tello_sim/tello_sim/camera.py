@@ -539,43 +539,44 @@ def _mip_levels(texture: np.ndarray, count: int) -> list[np.ndarray]:
     return levels
 
 
-def _line_kernel(dx: float, dy: float) -> np.ndarray:
-    """Normalised kernel of a line segment (dx, dy) px, centred, bilinear splats."""
-    half = int(math.ceil(max(abs(dx), abs(dy)) / 2)) + 1
-    k = np.zeros((2 * half + 1, 2 * half + 1), np.float32)
-    n = max(2, int(math.ceil(math.hypot(dx, dy) * 2)) + 1)
-    for s in np.linspace(-0.5, 0.5, n):
-        x, y = half + s * dx, half + s * dy
-        ix, iy = int(math.floor(x)), int(math.floor(y))
-        fx, fy = x - ix, y - iy
-        k[iy, ix] += (1 - fx) * (1 - fy)
-        k[iy, ix + 1] += fx * (1 - fy)
-        k[iy + 1, ix] += (1 - fx) * fy
-        k[iy + 1, ix + 1] += fx * fy
-    return k / k.sum()
+def _box_blur(image: np.ndarray, n: int, horizontal: bool) -> np.ndarray:
+    """1-D box filter of n px. OpenCV 5.0's blur/boxFilter return garbage for a size of 2
+    (every pixel ~1), so that size goes through a two-tap separable filter."""
+    if n <= 1:
+        return image
+    if n == 2:
+        half = np.array([0.5, 0.5], np.float32)
+        one = np.array([1.0], np.float32)
+        return cv2.sepFilter2D(image, -1, half if horizontal else one, one if horizontal else half)
+    return cv2.blur(image, (n, 1) if horizontal else (1, n))
 
 
-def _directional_blur(image: np.ndarray, motion_px: np.ndarray) -> np.ndarray:
-    """Blur along the motion vector; the cheapest exact-enough way for its length and angle."""
+def _directional_blur(image: np.ndarray, motion_px: np.ndarray, max_taps: int = 8) -> np.ndarray:
+    """Blur along the motion vector (dx, dy) px: a box filter of the segment's length along its
+    major axis when the motion is (near) axis-aligned; otherwise a staircase approximation of
+    the line, i.e. a box of length major/n along the major axis averaged over n copies shifted
+    along the segment (n ~ |minor| + 1). Only box filters and shifted additions, so an oblique
+    blur costs a few ms where a line kernel through filter2D costs tens."""
     dx, dy = float(motion_px[0]), float(motion_px[1])
     length = math.hypot(dx, dy)
     if length < 1.0:
         return image
-    n = int(round(length))
-    if abs(dy) <= 0.08 * length:            # (near) horizontal: box filter, O(1) per pixel
-        return cv2.blur(image, (n, 1))
-    if abs(dx) <= 0.08 * length:
-        return cv2.blur(image, (1, n))
-    if length <= 9.0:                       # short oblique: small direct-convolution kernel
-        return cv2.filter2D(image, -1, _line_kernel(dx, dy), borderType=cv2.BORDER_REFLECT)
-    # long oblique: rotate the motion onto the x axis, box-blur, rotate back
+    horizontal = abs(dx) >= abs(dy)
+    major, minor = (abs(dx), abs(dy)) if horizontal else (abs(dy), abs(dx))
+    taps = min(max_taps, int(round(minor)) + 1)
+    box = max(1, int(round(major / taps)))
+    blurred = _box_blur(image, box, horizontal)
+    if taps == 1:
+        return blurred
     h, w = image.shape[:2]
-    angle = math.degrees(math.atan2(dy, dx))
-    diag = int(math.ceil(math.hypot(w, h))) + 2
-    rot = cv2.getRotationMatrix2D((w / 2, h / 2), angle, 1.0)
-    rot[:, 2] += (diag / 2 - w / 2, diag / 2 - h / 2)
-    big = cv2.warpAffine(image, rot, (diag, diag), flags=cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REFLECT)
-    big = cv2.blur(big, (n, 1))
-    return cv2.warpAffine(big, rot, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                          borderMode=cv2.BORDER_REFLECT)
+    shifts = [(int(round(((k + 0.5) / taps - 0.5) * dx)), int(round(((k + 0.5) / taps - 0.5) * dy)))
+              for k in range(taps)]
+    px = max(abs(sx) for sx, _ in shifts)
+    py = max(abs(sy) for _, sy in shifts)
+    padded = cv2.copyMakeBorder(blurred, py, py, px, px, cv2.BORDER_REPLICATE)
+    acc = np.zeros((h, w, image.shape[2]), np.uint16)
+    for sx, sy in shifts:
+        # the value at p is the average of the image at p - shift over the exposure
+        view = padded[py - sy:py - sy + h, px - sx:px - sx + w]
+        cv2.add(acc, view, dst=acc, dtype=cv2.CV_16U)
+    return cv2.convertScaleAbs(acc, alpha=1.0 / taps)
