@@ -29,6 +29,7 @@ from sensor_msgs.msg import BatteryState, CameraInfo, Image, Imu, Range
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from .dds import apply_large_image_profile
 from .calibration import CalibrationError, load_calibration
 from .paths import default_camera_file, resolve_param_path
 from .rc_mapping import RcMapping
@@ -264,6 +265,7 @@ def _quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, fl
 
 
 def main(args: list[str] | None = None) -> None:
+    profile = apply_large_image_profile()   # before rclpy.init: see tello_driver.dds
     # our own SIGINT/SIGTERM handling: the shutdown sequence (hover, land) needs the sockets,
     # and rclpy's default handler would tear the context down first
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -285,6 +287,8 @@ def main(args: list[str] | None = None) -> None:
             f"cannot open the UDP sockets ({exc}); is another driver using these ports?")
         rclpy.try_shutdown()
         sys.exit(1)
+    if profile is not None:
+        node.get_logger().info(f"Fast DDS profile {profile} (32 MB shared memory for the images)")
     executor = MultiThreadedExecutor(num_threads=4)
     executor.add_node(node)
     try:
