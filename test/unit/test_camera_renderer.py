@@ -262,6 +262,20 @@ def test_fast_motion_blurs_the_frame(blurring, velocity, yaw_rate):
     assert np.array_equal(hover, static)
 
 
+@pytest.mark.parametrize("blur_px", [1.2, 2.0, 2.6, 4.0, 9.0])
+def test_short_and_long_blurs_only_soften_the_frame(blurring, blur_px):
+    """A blur of any length only softens the frame and keeps its brightness (regression:
+    OpenCV 5.0.0's blur() with a 2-px kernel adds 1 DN to every pixel)."""
+    position, yaw = np.array([0.8, 0.2, 1.0]), 0.0
+    rate = blur_px / (CAL.fx * LIGHTING_PRESETS["daylight"].exposure_s)
+    du, _ = blurring.blur_vector_px(position, yaw, 0.0, 0.0, np.zeros(3), rate)
+    assert abs(du - blur_px) < 0.05 * blur_px   # (rotation about base_link, camera 3.5 cm ahead)
+    static = blurring.render(position, yaw).astype(np.float64)
+    moving = blurring.render(position, yaw, yaw_rate_radps=rate).astype(np.float64)
+    assert np.abs(moving - static).mean() < 2.0 + blur_px
+    assert abs(moving.mean() - static.mean()) < 0.3
+
+
 def test_blur_follows_the_direction_of_motion(clean):
     """Turning left (positive yaw rate) sweeps the scene right in the image; climbing sweeps it down."""
     position, yaw = np.array([0.8, 0.2, 1.0]), 0.0

@@ -540,8 +540,9 @@ def _mip_levels(texture: np.ndarray, count: int) -> list[np.ndarray]:
 
 
 def _box_blur(image: np.ndarray, n: int, horizontal: bool) -> np.ndarray:
-    """1-D box filter of n px. OpenCV 5.0's blur/boxFilter return garbage for a size of 2
-    (every pixel ~1), so that size goes through a two-tap separable filter."""
+    """1-D box filter of n px. OpenCV 5.0.0's blur/boxFilter with a size of 2 add 1 DN to
+    every pixel (a black frame comes back all 1s), so that size goes through a two-tap
+    separable filter."""
     if n <= 1:
         return image
     if n == 2:
