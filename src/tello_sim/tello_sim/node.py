@@ -1,0 +1,359 @@
+"""tello_sim: the simulated Tello as a ROS node, a drop-in for tello_driver.
+
+Wiring only; the simulation is tello_sim.world.SimWorld. Topics (relative, so a namespace
+holds one drone): cmd_vel in (Twist, reliable depth 1; NaN/inf dropped with a throttled
+warning); image_raw + camera_info (sensor data, same stamp: capture + image_latency_s),
+ground_truth (PoseStamped in `world`, reliable), race_events (String JSON, reliable +
+transient local, depth 100) and /clock out. Services takeoff, land, emergency (Trigger).
+
+Time: this node is the clock. A wall-clock timer advances sim time at real_time_factor (a late
+tick catches up at most max_step_wall_s, so an overloaded machine slows the sim down instead
+of making it jump) and publishes /clock; every message is stamped with sim time, and every other node runs
+with use_sim_time=true. The node itself does not use sim time.
+
+`takeoff` and `land` answer like the SDK's `ok`: once the drone is at height / on the floor
+(success=false at once when the drone refuses, e.g. takeoff while flying). `emergency` answers
+at once.
+
+Parameters: params/tello_sim.yaml. Only real_time_factor can change at runtime.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+from dataclasses import fields
+
+import rclpy
+from geometry_msgs.msg import PoseStamped, Twist
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from tello_driver.calibration import CalibrationError, load_calibration
+from tello_driver.paths import default_camera_file, resolve_param_path
+from tello_driver.rc_mapping import RcMapping, twist_to_rc
+from tello_driver.ros_msgs import bgr_image_msg, camera_info_msg, stamp_from_seconds
+
+from .dynamics import DynamicsConfig
+from .track import TrackError, load_track
+from .world import LIGHTINGS, SimConfig, SimWorld
+
+WORLD_FRAME = "world"
+RUNTIME_PARAMS = ("real_time_factor",)
+#: DynamicsConfig fields exposed as parameters under their own names (rc_mapping is split into
+#: rc_per_mps and rc_per_radps)
+DYNAMICS_PARAMS = tuple(f.name for f in fields(DynamicsConfig) if f.name != "rc_mapping")
+
+
+class ConfigError(ValueError):
+    """An invalid parameter; the message names it."""
+
+
+class _Throttle:
+    """At most one message per key every period_s of wall time."""
+
+    def __init__(self, period_s: float = 5.0) -> None:
+        self.period_s = period_s
+        self._last: dict[str, float] = {}
+
+    def __call__(self, key: str) -> bool:
+        now = time.monotonic()
+        if now - self._last.get(key, -1e9) >= self.period_s:
+            self._last[key] = now
+            return True
+        return False
+
+
+def _yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+class TelloSimNode(Node):
+    def __init__(self) -> None:
+        super().__init__("tello_sim")
+        # dynamic typing: `-p real_time_factor:=2` (an int) is as good as 2.0; the values are
+        # validated below with a message naming the parameter
+        loose = ParameterDescriptor(dynamic_typing=True)
+        p = lambda name, value: self.declare_parameter(name, value, loose)  # noqa: E731
+        p("track", "three_gates.yaml")
+        p("lighting", "daylight")
+        p("seed", 0)
+        p("real_time_factor", 1.0)
+        p("image_rate_hz", 30.0)
+        p("image_latency_s", 0.1)
+        p("camera_pitch_deg", 0.0)
+        p("camera_file", "")
+        p("physics_rate_hz", 100.0)
+        p("clock_rate_hz", 100.0)
+        p("max_step_wall_s", 0.1)
+        p("ground_truth_rate_hz", 30.0)
+        p("guard_radius_m", 0.09)
+        p("bounds_margin_m", 2.0)
+        p("motion_blur", True)
+        p("noise", True)
+        p("rc_per_mps", 100.0)
+        p("rc_per_radps", 57.3)
+        defaults = DynamicsConfig()
+        for name in DYNAMICS_PARAMS:
+            p(name, float(getattr(defaults, name)))
+        self._throttle = _Throttle()
+        self.world, self._rtf, clock_rate_hz = self._world_from_parameters()   # raises ConfigError
+        self._mapping = self.world.config.dynamics.rc_mapping
+        self._lock = threading.Lock()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        reliable_latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._image_pub = self.create_publisher(Image, "image_raw", qos_profile_sensor_data)
+        self._info_pub = self.create_publisher(CameraInfo, "camera_info", qos_profile_sensor_data)
+        self._truth_pub = self.create_publisher(PoseStamped, "ground_truth", 10)
+        self._events_pub = self.create_publisher(String, "race_events", reliable_latched)
+        self._clock_pub = self.create_publisher(Clock, "/clock", 10)
+        loop = MutuallyExclusiveCallbackGroup()
+        services = ReentrantCallbackGroup()     # takeoff/land wait while the loop keeps running
+        self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, 1, callback_group=loop)
+        self.create_service(Trigger, "takeoff", self._on_takeoff, callback_group=services)
+        self.create_service(Trigger, "land", self._on_land, callback_group=services)
+        self.create_service(Trigger, "emergency", self._on_emergency, callback_group=services)
+
+        self._wall0 = time.monotonic()
+        self._sim0 = 0.0
+        self._truth_period = 1.0 / float(self.get_parameter("ground_truth_rate_hz").value)
+        self._next_truth_t = 0.0
+        self.publish_ms: list[float] = []       # bgr_image_msg + publish, for the log
+        self._last_stats = time.monotonic()
+        self.create_timer(1.0 / clock_rate_hz, self._tick, callback_group=loop)
+        track = self.world.track
+        self.get_logger().info(
+            f"tello_sim: track {track.name} ({len(track.gates)} gates, {track.source}), "
+            f"lighting {self.world.config.lighting}, seed {self.world.config.seed}, "
+            f"real_time_factor {self._rtf}, images {self.world.config.image_rate_hz} Hz "
+            f"+{self.world.config.image_latency_s} s latency")
+
+    # --- parameters ----------------------------------------------------------------------------
+    def _world_from_parameters(self) -> tuple[SimWorld, float, float]:
+        g = lambda name: self.get_parameter(name).value  # noqa: E731
+
+        def number(name: str, minimum: float | None = None, positive: bool = False) -> float:
+            value = g(name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigError(f"parameter '{name}' must be a finite number, got {value!r}")
+            if positive and value <= 0:
+                raise ConfigError(f"parameter '{name}' must be positive, got {value!r}")
+            if minimum is not None and value < minimum:
+                raise ConfigError(f"parameter '{name}' must be >= {minimum}, got {value!r}")
+            return float(value)
+
+        lighting = g("lighting")
+        if lighting not in LIGHTINGS:
+            raise ConfigError(f"parameter 'lighting' must be one of {', '.join(LIGHTINGS)}, got {lighting!r}")
+        seed = g("seed")
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError(f"parameter 'seed' must be a non-negative integer, got {seed!r}")
+        rtf = number("real_time_factor", positive=True)
+        clock_rate = number("clock_rate_hz", positive=True)
+        number("max_step_wall_s", positive=True)
+        number("ground_truth_rate_hz", positive=True)
+        pitch_deg = number("camera_pitch_deg")
+        if abs(pitch_deg) > 90:
+            raise ConfigError(f"parameter 'camera_pitch_deg' must be within +-90, got {pitch_deg!r}")
+        try:
+            track = load_track(resolve_param_path(str(g("track")), "tracks"))
+        except TrackError as exc:
+            raise ConfigError(f"parameter 'track': {exc}") from exc
+        camera_file = str(g("camera_file"))
+        try:
+            calib = load_calibration(resolve_param_path(camera_file, "camera") if camera_file
+                                     else default_camera_file())
+        except CalibrationError as exc:
+            raise ConfigError(f"parameter 'camera_file': {exc}") from exc
+        try:
+            mapping = RcMapping(rc_per_mps=number("rc_per_mps"), rc_per_radps=number("rc_per_radps"))
+        except ValueError as exc:
+            raise ConfigError(f"parameter {exc}") from exc
+        try:
+            dynamics = DynamicsConfig(rc_mapping=mapping, **{n: number(n) for n in DYNAMICS_PARAMS})
+        except ValueError as exc:
+            raise ConfigError(f"parameter {exc}") from exc
+        try:
+            config = SimConfig(lighting=lighting, seed=seed, image_rate_hz=number("image_rate_hz"),
+                               image_latency_s=number("image_latency_s"),
+                               physics_rate_hz=number("physics_rate_hz"),
+                               camera_pitch_rad=math.radians(pitch_deg),
+                               guard_radius_m=number("guard_radius_m"),
+                               bounds_margin_m=number("bounds_margin_m"), dynamics=dynamics,
+                               motion_blur=bool(g("motion_blur")), noise=bool(g("noise")))
+        except ValueError as exc:
+            raise ConfigError(f"parameter {exc}") from exc
+        world = SimWorld(track, calib, config)
+        world.renderer      # build it now: a broken renderer fails at start-up, not mid-race
+        return world, rtf, clock_rate
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name not in RUNTIME_PARAMS:
+                return SetParametersResult(successful=False, reason=f"{param.name} is read-only at runtime "
+                                           f"(restart the node); changeable: {', '.join(RUNTIME_PARAMS)}")
+            value = param.value
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value <= 0:
+                return SetParametersResult(successful=False,
+                                           reason=f"real_time_factor must be a positive number, got {value!r}")
+        for param in params:
+            with self._lock:
+                # re-anchor so the sim does not jump when the rate changes
+                self._wall0, self._sim0 = time.monotonic(), self.world.t
+                self._rtf = float(param.value)
+        return SetParametersResult(successful=True)
+
+    # --- the loop ------------------------------------------------------------------------------
+    def _tick(self) -> None:
+        # a late tick catches up at most max_step_wall_s of wall time; beyond that the sim
+        # falls behind (runs slower) instead of jumping
+        max_step = float(self.get_parameter("max_step_wall_s").value) * self._rtf
+        with self._lock:
+            target = self._sim0 + (time.monotonic() - self._wall0) * self._rtf
+            dt = target - self.world.t
+            if dt > max_step:
+                # behind (overloaded): run slower than asked rather than jump
+                dt = max_step
+                self._wall0, self._sim0 = time.monotonic(), self.world.t + dt
+            if dt <= 0:
+                return
+            self.world.step(dt)
+            now = self.world.t
+            frames = self.world.pop_frames()
+            events = self.world.pop_events()
+            state = self.world.state
+        self._clock_pub.publish(Clock(clock=stamp_from_seconds(now)))
+        for frame in frames:
+            self._publish_frame(frame)
+        for event in events:
+            self._events_pub.publish(String(data=json.dumps(event)))
+            self.get_logger().info(f"race event: {json.dumps(event)}")
+        if now >= self._next_truth_t:
+            self._next_truth_t = now + self._truth_period
+            self._publish_truth(now, state)
+        if time.monotonic() - self._last_stats > 30.0 and self.publish_ms:
+            self._last_stats = time.monotonic()
+            ms = sorted(self.publish_ms)
+            self.get_logger().info(f"image msg+publish p50 {ms[len(ms) // 2]:.2f} ms max {ms[-1]:.2f} ms "
+                                   f"over {len(ms)} frames; sim t {now:.1f} s")
+            self.publish_ms.clear()
+
+    def _publish_frame(self, frame) -> None:
+        if frame.image is None:
+            return
+        start = time.perf_counter()
+        stamp = stamp_from_seconds(frame.stamp_s)
+        self._image_pub.publish(bgr_image_msg(frame.image, stamp))
+        self.publish_ms.append((time.perf_counter() - start) * 1e3)
+        self._info_pub.publish(camera_info_msg(self.world.calibration, stamp))
+
+    def _publish_truth(self, now: float, state) -> None:
+        msg = PoseStamped()
+        msg.header.stamp = stamp_from_seconds(now)
+        msg.header.frame_id = WORLD_FRAME
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in state.position)
+        q = _yaw_quaternion(state.yaw_rad)
+        msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, msg.pose.orientation.w = q
+        self._truth_pub.publish(msg)
+
+    # --- inputs --------------------------------------------------------------------------------
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        try:
+            rc = twist_to_rc(msg.linear.x, msg.linear.y, msg.linear.z, msg.angular.z, self._mapping)
+        except ValueError:
+            if self._throttle("nan"):
+                self.get_logger().warning("dropping a cmd_vel with NaN or inf (the last valid command stays)")
+            return
+        with self._lock:
+            self.world.set_rc(rc)
+
+    def _wait_until(self, predicate, sim_timeout_s: float) -> bool:
+        """Wait (in this service thread) until predicate() or sim_timeout_s of sim time passed."""
+        with self._lock:
+            deadline = self.world.t + sim_timeout_s
+        wall_deadline = time.monotonic() + sim_timeout_s / max(self._rtf, 1e-3) + 10.0
+        while rclpy.ok() and time.monotonic() < wall_deadline:
+            with self._lock:
+                if predicate():
+                    return True
+                if self.world.t >= deadline:
+                    return False
+            time.sleep(0.01)
+        return False
+
+    def _on_takeoff(self, request, response):
+        with self._lock:
+            ok = self.world.takeoff()
+            status = self.world.state.status
+        if not ok:
+            response.success, response.message = False, f"takeoff refused: drone is {status}"
+            return response
+        done = self._wait_until(lambda: self.world.state.status != "taking_off", 20.0)
+        with self._lock:
+            state = self.world.state
+        response.success = done and state.status == "flying"
+        response.message = (f"ok: flying at {state.position[2]:.2f} m" if response.success
+                            else f"takeoff did not finish: drone is {state.status}")
+        return response
+
+    def _on_land(self, request, response):
+        with self._lock:
+            ok = self.world.land()
+            status = self.world.state.status
+        if not ok:
+            response.success, response.message = False, f"land refused: drone is {status}"
+            return response
+        done = self._wait_until(lambda: self.world.state.status != "landing", 20.0)
+        with self._lock:
+            status = self.world.state.status
+        response.success = done and status == "landed"
+        response.message = "ok: landed" if response.success else f"land did not finish: drone is {status}"
+        return response
+
+    def _on_emergency(self, request, response):
+        with self._lock:
+            self.world.emergency()
+            status = self.world.state.status
+        response.success, response.message = True, f"ok: motors stopped ({status})"
+        return response
+
+
+def main(args=None) -> int:
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    executor = None
+    try:
+        node = TelloSimNode()
+        executor = MultiThreadedExecutor(num_threads=3)
+        executor.add_node(node)
+        executor.spin()
+    except ConfigError as exc:
+        rclpy.logging.get_logger("tello_sim").fatal(f"invalid parameters: {exc}")
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
