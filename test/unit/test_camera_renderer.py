@@ -350,6 +350,9 @@ def test_bad_constructor_arguments_are_rejected_with_a_reason():
     bad_cal = dataclasses.replace(CAL, camera_matrix=np.diag([-1.0, 1.0, 1.0]))
     with pytest.raises(ValueError, match="calibration"):
         CameraRenderer(TRACK, bad_cal)
+    folding_lens = dataclasses.replace(CAL, distortion=np.array([-5.0, 0.0, 0.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="cannot be inverted"):
+        CameraRenderer(TRACK, folding_lens)
 
 
 @pytest.mark.parametrize("kwargs, what", [

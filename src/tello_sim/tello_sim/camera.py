@@ -227,6 +227,9 @@ class CameraRenderer:
         pad_t = max(0, int(math.ceil(-ideal_v.min())) + 2)
         pad_r = max(0, int(math.ceil(ideal_u.max() - (w - 1))) + 2)
         pad_b = max(0, int(math.ceil(ideal_v.max() - (h - 1))) + 2)
+        if max(pad_l, pad_r) > w or max(pad_t, pad_b) > h:
+            raise ValueError("lens distortion of the calibration is too strong for a pinhole canvas "
+                             f"(needs {pad_l}+{pad_r} x {pad_t}+{pad_b} px of margin)")
         pad_r += (w + pad_l + pad_r) % 2     # even canvas: the half-resolution room layer
         pad_b += (h + pad_t + pad_b) % 2     # upsamples onto it exactly 2x
         self.canvas_size = (w + pad_l + pad_r, h + pad_t + pad_b)
