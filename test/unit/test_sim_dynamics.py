@@ -186,17 +186,23 @@ def test_moves_refused_on_the_floor_and_for_bad_values():
     assert not dyn.rotate(float("inf"), t)
 
 
-def _drift_after(speed_rc: int, lighting: str, seed: int, seconds: float = 6.0) -> float:
-    """Lateral error (m) after flying straight: the truth minus what the drone believes."""
+def _drift_after(speed_rc: int, lighting: str, seed: int, seconds: float = 4.0, dt: float = 0.02) -> float:
+    """Lateral error (m) after flying straight: where the drone is minus where it believes."""
     dyn = TelloDynamics(DynamicsConfig(), (0.0, 0.0, 0.0), 0.0, lighting=lighting, seed=seed)
     dyn.takeoff(0.0)
-    t = fly(dyn, 0.0, 3.0)
+    t = 0.0
+    while dyn.status == "taking_off":
+        t += dt
+        dyn.step(dt, t)
     y0 = dyn.state.position[1]
-    fly(dyn, t, seconds, RcCommand(0, speed_rc, 0, 0))
+    dyn.set_rc(RcCommand(0, speed_rc, 0, 0), t)
+    for _ in range(int(seconds / dt)):
+        t += dt
+        dyn.step(dt, t)
     return abs(dyn.state.position[1] - y0)
 
 
-def _mean_drift(speed_rc: int, lighting: str, n: int = 40) -> float:
+def _mean_drift(speed_rc: int, lighting: str, n: int = 24) -> float:
     return float(np.mean([_drift_after(speed_rc, lighting, seed) for seed in range(n)]))
 
 
@@ -206,8 +212,8 @@ def test_drift_grows_with_speed_and_in_artificial_light():
     dark = _mean_drift(80, "artificial")
     assert fast > 1.8 * slow, (slow, fast)
     assert dark > 1.8 * fast, (fast, dark)
-    # the size matters to a racer: centimetres in daylight at 0.8 m/s, more under lamps
-    assert 0.02 < fast < 0.3 and dark < 0.8
+    # the size matters to a racer: a few cm over 4 s at 0.8 m/s in daylight, more under lamps
+    assert 0.02 < fast < 0.2 and dark < 0.5, (fast, dark)
 
 
 def test_drift_is_seeded_and_reproducible():
@@ -235,3 +241,16 @@ def test_battery_drains_with_flight_time():
 def test_bad_dynamics_config_is_rejected_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         DynamicsConfig(**{field: value})
+
+
+def test_stop_cancels_a_move_and_hovers():
+    dyn, t = airborne()
+    assert dyn.move_body(2.0, 0.0, 0.0, 0.5, t)
+    t = fly(dyn, t, 1.5)
+    dyn.stop(t)
+    assert not dyn.busy
+    x = dyn.state.position[0]
+    t = fly(dyn, t, 3.0)
+    # it coasts to a halt within a time constant or so, far short of the 2 m
+    assert dyn.state.position[0] - x < 0.3 and dyn.state.position[0] < 1.2
+    assert abs(dyn.state.velocity_world[0]) < 0.01

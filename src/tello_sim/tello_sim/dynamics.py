@@ -243,6 +243,12 @@ class TelloDynamics:
         self._rotate_target = self._yaw_est + yaw_rad   # unwrapped: `cw 360` turns once around
         return True
 
+    def stop(self, t: float) -> None:
+        """SDK `stop`: abandon a move/rotate in flight and hover (sticks centred)."""
+        self.command_received(t)
+        self._cancel_moves()
+        self._rc = HOVER
+
     def _cancel_moves(self) -> None:
         self._move_target = None
         self._rotate_target = None

@@ -192,3 +192,7 @@ class SimWorld:
 
     def hover(self) -> None:
         self.set_rc(HOVER)
+
+    def stop(self) -> None:
+        """SDK `stop`: cancel a move/rotate in flight and hover."""
+        self.dynamics.stop(self.t)
