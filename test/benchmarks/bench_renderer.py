@@ -7,7 +7,8 @@ the sim publishes), geometry only (no noise, no blur), the same flight with a fa
 motion (sideways drift + yaw rate: the most expensive blur path), and daylight with OpenCV
 limited to one thread (the sim shares 2 cores with the detector and the controller).
 Target: <= 20 ms per frame (30 fps with headroom). The machine is shared, so the table also
-shows the best frame; compare means between runs on the same load.
+shows the best frame and the CPU time per frame (all threads), which does not depend on how
+busy the machine is; compare wall means only between runs on the same load.
 
     .venv/bin/python test/benchmarks/bench_renderer.py [--quick] [--frames N]
 writes out/bench/renderer.json.
@@ -59,16 +60,19 @@ def flight(track, frames: int) -> list[tuple[np.ndarray, float, np.ndarray]]:
 
 
 def time_case(renderer: CameraRenderer, path, extra_velocity: np.ndarray, yaw_rate: float
-              ) -> list[float]:
+              ) -> tuple[list[float], float]:
+    """Wall ms per frame, and mean CPU ms per frame (all threads of this process: the cost of
+    a frame independent of how busy the shared machine is)."""
     renderer.render(*path[0][:2])                        # warm-up (allocations, caches)
     times = []
+    cpu0 = time.process_time()
     for position, yaw, velocity in path:
         t0 = time.perf_counter()
         image = renderer.render(position, yaw, velocity_world=velocity + extra_velocity,
                                 yaw_rate_radps=yaw_rate)
         times.append((time.perf_counter() - t0) * 1000.0)
         assert image.shape == (renderer.height, renderer.width, 3)
-    return times
+    return times, (time.process_time() - cpu0) * 1000.0 / len(path)
 
 
 def main(argv: list[str]) -> int:
@@ -97,23 +101,27 @@ def main(argv: list[str]) -> int:
     for name, kwargs, extra_v, yaw_rate, n_threads in cases:
         cv2.setNumThreads(n_threads)
         renderer = CameraRenderer(track, calibration, seed=1, **kwargs)
-        times = np.array(time_case(renderer, path, extra_v, yaw_rate))
+        times, cpu_ms = time_case(renderer, path, extra_v, yaw_rate)
+        times = np.array(times)
         results.append({"case": name, "frames": len(times), "opencv_threads": n_threads,
                         "mean_ms": round(float(times.mean()), 2),
+                        "cpu_ms_per_frame": round(cpu_ms, 2),
                         "p95_ms": round(float(np.percentile(times, 95)), 2),
                         "min_ms": round(float(times.min()), 2),
                         "max_ms": round(float(times.max()), 2)})
     cv2.setNumThreads(threads)
-    header = f"{'case':36s} {'frames':>6s} {'thr':>3s} {'mean ms':>8s} {'p95 ms':>7s} {'min ms':>7s} {'max ms':>7s}"
+    header = (f"{'case':36s} {'frames':>6s} {'thr':>3s} {'mean ms':>8s} {'p95 ms':>7s} {'min ms':>7s} "
+              f"{'max ms':>7s} {'cpu ms':>7s}")
     print(f"renderer: {track.name}, {calibration.width}x{calibration.height}, "
           f"construction {construct_ms:.0f} ms (first, includes distortion maps), target <= {TARGET_MS:.0f} ms/frame")
     print(header)
     print("-" * len(header))
     for r in results:
         print(f"{r['case']:36s} {r['frames']:6d} {r['opencv_threads']:3d} {r['mean_ms']:8.2f} "
-              f"{r['p95_ms']:7.2f} {r['min_ms']:7.2f} {r['max_ms']:7.2f}")
+              f"{r['p95_ms']:7.2f} {r['min_ms']:7.2f} {r['max_ms']:7.2f} {r['cpu_ms_per_frame']:7.2f}")
     load = os.getloadavg()
-    print(f"load average during run: {load[0]:.2f} (2 cores; shared machine)")
+    print(f"load average during run: {load[0]:.2f} on {os.cpu_count()} cores (shared machine: wall "
+          "times grow with load; cpu ms = CPU time of all threads per frame)")
     OUT.mkdir(parents=True, exist_ok=True)
     doc = {"benchmark": "renderer", "track": track.name, "width": calibration.width,
            "height": calibration.height, "target_ms": TARGET_MS, "speed_mps": SPEED_MPS,
