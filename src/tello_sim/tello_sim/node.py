@@ -27,6 +27,7 @@ import time
 from dataclasses import fields
 
 import rclpy
+from rclpy.clock import Clock as RosClock, ClockType
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
@@ -131,7 +132,10 @@ class TelloSimNode(Node):
         self._next_truth_t = 0.0
         self.publish_ms: list[float] = []       # bgr_image_msg + publish, for the log
         self._last_stats = time.monotonic()
-        self.create_timer(1.0 / clock_rate_hz, self._tick, callback_group=loop)
+        # a steady-clock timer: this node is the clock, so even with use_sim_time=true set on it
+        # by mistake it must not wait for its own /clock
+        self.create_timer(1.0 / clock_rate_hz, self._tick, callback_group=loop,
+                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
         track = self.world.track
         self.get_logger().info(
             f"tello_sim: track {track.name} ({len(track.gates)} gates, {track.source}), "
