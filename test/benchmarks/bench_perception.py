@@ -154,27 +154,38 @@ def correct(result, gate, position, yaw) -> bool:
     return any(g.marker_id == gate.marker_id and np.linalg.norm(g.position_m - p_true) < tol for g in result.gates)
 
 
-def run_sequence(make_detector, frames, images, track, repeats: int) -> dict:
-    """Per-frame best-of-`repeats` time, recall, per-category times."""
-    times = np.full(len(frames), np.inf)
-    hits = np.zeros(len(frames), dtype=bool)
-    for _ in range(repeats):
-        detectors = {}
+def run_sequences(makers: dict, frames, images, track, repeats: int) -> dict[str, dict]:
+    """Every detector on every frame, interleaved frame by frame (so a burst of load from other
+    processes hits all of them alike), each keeping its own tracking state per preset; per
+    frame the best of `repeats` passes counts. Returns per detector: times, recall, categories."""
+    names = list(makers)
+    times = {n: np.full(len(frames), np.inf) for n in names}
+    hits = {n: np.zeros(len(frames), dtype=bool) for n in names}
+    for rep in range(repeats):
+        detectors: dict[tuple[str, str], object] = {}
         for i, (f, img) in enumerate(zip(frames, images)):
-            det = detectors.setdefault(f["preset"], make_detector())
-            result = det.detect(img)
-            times[i] = min(times[i], result.detect_ms)
-            tgt = f["target"]
-            if tgt is not None and tgt in f["visible"]:
-                hits[i] = correct(result, track.gates[tgt], f["position"], f["yaw"])
+            order = names if (i + rep) % 2 == 0 else names[::-1]
+            for n in order:
+                det = detectors.get((n, f["preset"]))
+                if det is None:
+                    det = detectors[(n, f["preset"])] = makers[n]()
+                result = det.detect(img)
+                times[n][i] = min(times[n][i], result.detect_ms)
+                tgt = f["target"]
+                if rep == 0 and tgt is not None and tgt in f["visible"]:
+                    hits[n][i] = correct(result, track.gates[tgt], f["position"], f["yaw"])
     eligible = np.array([f["target"] is not None and f["target"] in f["visible"] for f in frames])
     n_vis = np.array([len(f["visible"]) for f in frames])
     cat = {"none": n_vis == 0, "one": n_vis == 1, "several": n_vis >= 2}
-    return {"ms_mean": float(times.mean()), "ms_p50": float(np.median(times)), "ms_max": float(times.max()),
-            "ms_by_markers": {k: (float(times[m].mean()) if m.any() else None) for k, m in cat.items()},
-            "frames_by_markers": {k: int(m.sum()) for k, m in cat.items()},
-            "recall": float(hits[eligible].mean()) if eligible.any() else float("nan"),
-            "eligible": int(eligible.sum())}
+    out = {}
+    for n in names:
+        t = times[n]
+        out[n] = {"ms_mean": float(t.mean()), "ms_p50": float(np.median(t)), "ms_max": float(t.max()),
+                  "ms_by_markers": {k: (float(t[m].mean()) if m.any() else None) for k, m in cat.items()},
+                  "frames_by_markers": {k: int(m.sum()) for k, m in cat.items()},
+                  "recall": float(hits[n][eligible].mean()) if eligible.any() else float("nan"),
+                  "eligible": int(eligible.sum())}
+    return out
 
 
 def accuracy_poses(track, calib, n: int, rng) -> list[tuple[np.ndarray, float]]:
@@ -240,27 +251,20 @@ def main(argv: list[str]) -> int:
     images = [cv2.imread(str(f["image"]), cv2.IMREAD_COLOR) for f in frames]
     repeats = 2 if args.quick else 3
 
-    base = run_sequence(lambda: BaselineDetector(config, k, dist), frames, images, track, repeats)
-    ours = run_sequence(lambda: GateDetector(config, k, dist), frames, images, track, repeats)
-
     levers = [
         ("paper pipeline (baseline)", None),
-        ("+ subpix, IPPE prior; default windows, full res", replace(config, tracking=False, search_scale=1.0,
-                                                                    thresh_win_min=3, thresh_win_max=23,
-                                                                    thresh_win_step=10, min_marker_px=7.2)),
+        ("+ subpix+edge corners, IPPE blend; default windows", replace(config, tracking=False, search_scale=1.0,
+                                                                       thresh_win_min=3, thresh_win_max=23,
+                                                                       thresh_win_step=10, min_marker_px=7.2)),
         ("+ one tuned threshold window (5 px)", replace(config, tracking=False, search_scale=1.0, min_marker_px=7.2)),
         ("+ decimated search (x0.5), full-res re-read+refine", replace(config, tracking=False)),
         ("+ ROI tracking (ours)", config),
     ]
-    lever_rows = []
-    for name, cfg in levers:
-        if cfg is None:
-            res = base
-        elif cfg == config:
-            res = ours
-        else:
-            res = run_sequence(lambda cfg=cfg: GateDetector(cfg, k, dist), frames, images, track, repeats)
-        lever_rows.append((name, res))
+    makers = {name: ((lambda: BaselineDetector(config, k, dist)) if cfg is None
+                     else (lambda cfg=cfg: GateDetector(cfg, k, dist))) for name, cfg in levers}
+    runs = run_sequences(makers, frames, images, track, repeats)
+    lever_rows = [(name, runs[name]) for name, _ in levers]
+    base, ours = runs[levers[0][0]], runs[levers[-1][0]]
 
     acc = accuracy(track, calib, 40 if args.quick else 150, config)
 

@@ -30,9 +30,12 @@ from typing import Mapping, Sequence
 import cv2
 import numpy as np
 
-from .image import to_gray
+from .image import GrayView
+from .refine import refine_corners_by_edges
 
 SELECTIONS = ("nearest", "expected_id")
+CORNER_SIGMA_PX = 0.04      # corner noise assumed when weighing the two IPPE solutions
+UPRIGHT_SIGMA_DEG = 10.0   # spread of the gate's tilt relative to the camera (upright prior)
 
 
 class ConfigError(ValueError):
@@ -80,9 +83,10 @@ class DetectorConfig:
     thresh_win_max: int = 5
     thresh_win_step: int = 10
     min_marker_px: float = 8.0          # smallest marker side searched, in pixels of the searched image
-    small_marker_px: float = 60.0       # rejected quads up to this side (full-res px) are re-read at full res
+    small_marker_px: float = 400.0      # rejected quads up to this side (full-res px) are re-read at full res
     max_verify: int = 6                 # at most this many per full-frame search
     corner_subpix: bool = True          # full-resolution cornerSubPix of every corner
+    edge_refine: bool = True            # then corners from lines fitted to the 4 outer edges (refine.py)
     upright_prior: bool = True          # IPPE ambiguity: prefer the upright gate when both fit
     #: overrides of any cv2.aruco.DetectorParameters attribute, applied to every search
     aruco_parameters: Mapping[str, float] = field(default_factory=dict)
@@ -160,6 +164,13 @@ def rotation_to_quaternion(r: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
+def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
+    x, y, z, w = (float(v) for v in q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
 def markers_from_aruco(corners: Sequence[np.ndarray] | None, ids: np.ndarray | None) -> list[tuple[int, np.ndarray]]:
     """(id, (4, 2) float corners) per marker from detectMarkers' output in any OpenCV version:
     ids None (4.x, nothing found), empty (5.x), shape (N, 1) (4.x) or (N,) (5.x)."""
@@ -201,14 +212,29 @@ def solve_marker_pose(corners_px: np.ndarray, geometry: GateGeometry, camera_mat
     if not candidates:
         return None
     candidates.sort(key=lambda c: c[0])
-    best = candidates[0]
-    if upright_prior and len(candidates) > 1:
-        other = candidates[1]
-        # both explain the corners within noise: the flip is along the viewing ray and only
-        # the prior can tell them apart. Gate up (marker y) should point to optical -y.
-        if other[0] < 1.5 * best[0] + 0.05:
-            best = max(candidates[:2], key=lambda c: -c[1][1, 1])
-    return best[1], best[2], best[0]
+    if len(candidates) == 1:
+        return candidates[0][1], candidates[0][2], candidates[0][0]
+    # IPPE's two planar solutions mirror each other about the line of sight. Seen obliquely
+    # one fits clearly better; seen head-on both fit within the corner noise and picking
+    # either makes a tilt of several degrees out of noise. So blend them by their likelihood
+    # (corner noise ~CORNER_SIGMA_PX over 8 residuals), times, with the upright prior, a
+    # Gaussian prior on the gate's up axis versus the camera's up (gates stand upright, the
+    # Tello flies within ~UPRIGHT_SIGMA_DEG of level).
+    (e1, r1, t1), (e2, r2, t2) = candidates[:2]
+    log_w = np.array([-(8 * e * e) / (2 * CORNER_SIGMA_PX ** 2) for e in (e1, e2)])
+    if upright_prior:
+        for k, r in enumerate((r1, r2)):
+            tilt = math.acos(float(np.clip(-r[1, 1], -1.0, 1.0)))
+            log_w[k] -= tilt * tilt / (2 * math.radians(UPRIGHT_SIGMA_DEG) ** 2)
+    w = np.exp(log_w - log_w.max())
+    w /= w.sum()
+    q1, q2 = rotation_to_quaternion(r1), rotation_to_quaternion(r2)
+    if q1 @ q2 < 0:
+        q2 = -q2
+    q = w[0] * q1 + w[1] * q2
+    r = quaternion_to_rotation(q / np.linalg.norm(q))
+    t = w[0] * t1 + w[1] * t2
+    return r, t, float(w[0] * e1 + w[1] * e2)
 
 
 def gate_from_marker(marker_id: int, corners_px: np.ndarray, geometry: GateGeometry, camera_matrix: np.ndarray,
@@ -308,7 +334,7 @@ class GateDetector:
     # --- detection -------------------------------------------------------------------------
     def detect(self, image: np.ndarray) -> DetectionResult:
         start = time.perf_counter()
-        gray = to_gray(image)
+        gray = GrayView(image)
         if self._shape != gray.shape:
             self.reset()
             self._shape = gray.shape
@@ -338,12 +364,12 @@ class GateDetector:
         return DetectionResult(gates=tuple(gates), chosen=chosen,
                                detect_ms=(time.perf_counter() - start) * 1e3, mode=mode)
 
-    def _search_full(self, gray: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    def _search_full(self, gray: GrayView) -> list[tuple[int, np.ndarray]]:
         scale = self.config.search_scale
         if scale < 1.0:
-            small = cv2.resize(gray, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+            small = cv2.resize(gray.full(), None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
         else:
-            small = gray
+            small = gray.full()
         self._set_full_perimeter_rate(small.shape)
         corners, ids, rejected = self._full.detectMarkers(small)
         found = markers_from_aruco(corners, ids)
@@ -353,7 +379,7 @@ class GateDetector:
             found += self._verify_rejected(gray, rejected, scale, found)
         return [(i, self._refine(gray, c)) for i, c in found]
 
-    def _verify_rejected(self, gray: np.ndarray, rejected, scale: float,
+    def _verify_rejected(self, gray: GrayView, rejected, scale: float,
                          found: list[tuple[int, np.ndarray]]) -> list[tuple[int, np.ndarray]]:
         """A small marker is often a good quad in the downscaled image whose bits are too few
         pixels to read: re-read the smallest such quads in a full-resolution window, so
@@ -373,7 +399,7 @@ class GateDetector:
                 out.append(hit)
         return out
 
-    def _search_window(self, gray: np.ndarray, predicted: np.ndarray, marker_id: int | None
+    def _search_window(self, gray: GrayView, predicted: np.ndarray, marker_id: int | None
                        ) -> tuple[int, np.ndarray] | None:
         """Full-resolution search in a window around predicted corners; the hit (of that id,
         if given) nearest the prediction, in full-image coordinates."""
@@ -394,14 +420,14 @@ class GateDetector:
             p.adaptiveThreshWinSizeMin = win
             p.adaptiveThreshWinSizeMax = win
             self._roi.setDetectorParameters(p)
-        corners, ids, _ = self._roi.detectMarkers(gray[y0:y1, x0:x1])
+        corners, ids, _ = self._roi.detectMarkers(gray.crop(x0, y0, x1, y1))
         hits = [(i, c + (x0, y0)) for i, c in markers_from_aruco(corners, ids) if marker_id is None or i == marker_id]
         if not hits:
             return None
         centre = predicted.mean(axis=0)
         return min(hits, key=lambda m: float(np.linalg.norm(m[1].mean(axis=0) - centre)))
 
-    def _search_tracks(self, gray: np.ndarray) -> list[tuple[int, np.ndarray]] | None:
+    def _search_tracks(self, gray: GrayView) -> list[tuple[int, np.ndarray]] | None:
         """Markers found in the tracked windows, or None when one was missed (then the caller
         searches the full frame, so losing the track costs no detection)."""
         h, w = gray.shape
@@ -420,25 +446,47 @@ class GateDetector:
             found.append((hit[0], self._refine(gray, hit[1])))
         return found
 
-    def _refine(self, gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
-        if not self.config.corner_subpix:
+    def _refine(self, gray: GrayView, corners: np.ndarray) -> np.ndarray:
+        """Full-resolution corners: lines fitted to the four outer edges (refine.py) from the
+        detector's corners; cornerSubPix first only when that fails (it costs as much again)."""
+        if not (self.config.corner_subpix or self.config.edge_refine):
             return corners
         side = float(np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1)))
+        module = side / self._modules
         # half window ~ 40% of a module: big enough to see the corner's two edges, small enough
         # to keep the neighbouring bit corners out
-        module = side / self._modules
         half = int(min(6, max(2, round(0.4 * module))))
-        pts = np.ascontiguousarray(corners, dtype=np.float32).reshape(-1, 1, 2)
         h, w = gray.shape
-        if np.any(pts < half + 1) or np.any(pts[..., 0] > w - half - 2) or np.any(pts[..., 1] > h - half - 2):
+        pad = half + 8
+        x0, y0 = (max(0, int(np.floor(v)) - pad) for v in corners.min(axis=0))
+        x1, y1 = (int(np.ceil(v)) + pad + 1 for v in corners.max(axis=0))
+        crop = gray.crop(x0, y0, x1, y1)
+        origin = np.array([x0, y0], dtype=np.float64)
+        if self.config.edge_refine:
+            edged = self._edges(crop, origin, corners, module)
+            if edged is not None:
+                return edged
+        if not self.config.corner_subpix or np.any(corners < half + 1) or np.any(corners[:, 0] > w - half - 2) \
+                or np.any(corners[:, 1] > h - half - 2):
             return corners
-        cv2.cornerSubPix(gray, pts, (half, half), (-1, -1),
+        pts = np.ascontiguousarray(corners - origin, dtype=np.float32).reshape(-1, 1, 2)
+        cv2.cornerSubPix(crop, pts, (half, half), (-1, -1),
                          (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 30, 0.01))
-        refined = pts.reshape(4, 2).astype(np.float64)
+        refined = pts.reshape(4, 2).astype(np.float64) + origin
         # a refinement that ran away (blur, occlusion) is worse than the raw corner
         if np.max(np.linalg.norm(refined - corners, axis=1)) > max(2.0, 0.5 * module + 1.0):
             return corners
+        if self.config.edge_refine:
+            edged = self._edges(crop, origin, refined, module)
+            if edged is not None:
+                return edged
         return refined
+
+    def _edges(self, crop: np.ndarray, origin: np.ndarray, corners: np.ndarray, module: float) -> np.ndarray | None:
+        edged = refine_corners_by_edges(crop, origin, corners, self.camera_matrix, self.distortion, self._modules)
+        if edged is None or np.max(np.linalg.norm(edged - corners, axis=1)) > max(1.5, 0.3 * module):
+            return None
+        return edged
 
     def _update_tracks(self, markers: list[tuple[int, np.ndarray]]) -> None:
         if not self.config.tracking:

@@ -55,3 +55,29 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     if image.ndim == 3 and image.shape[2] == 3:
         return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2GRAY)
     raise ImageError(f"expected HxW or HxWx3 image, got shape {image.shape}")
+
+
+class GrayView:
+    """The gray image of a BGR or gray frame, converted only where it is looked at: while
+    tracking, the detector reads a few windows, and converting the whole 960x720 frame would
+    cost more than searching them."""
+
+    def __init__(self, image: np.ndarray) -> None:
+        if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3):
+            raise ImageError(f"expected HxW or HxWx3 image, got shape {image.shape}")
+        self._image = image
+        self._full: np.ndarray | None = image if image.ndim == 2 else None
+        self.shape: tuple[int, int] = (int(image.shape[0]), int(image.shape[1]))
+
+    def full(self) -> np.ndarray:
+        if self._full is None:
+            self._full = to_gray(self._image)
+        return self._full
+
+    def crop(self, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+        """Gray pixels [y0:y1, x0:x1] (clipped to the image)."""
+        h, w = self.shape
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        if self._full is not None:
+            return self._full[y0:y1, x0:x1]
+        return to_gray(self._image[y0:y1, x0:x1])
