@@ -172,6 +172,16 @@ def test_fly_through_driver(tmp_path, ros_env, probe, processes):
     assert delay <= 0.3
     assert not [r for r in wire(tmp_path) if r["data"] == "rc -20 30 -10 -29" and r["mono"] > hovers[0]]
 
+    # NaN/inf cmd_vel never reaches the wire (dropped, with a warning); too large is clamped
+    publish_for(cmd, twist(float("nan"), 0.0, 0.0, 0.0), 0.3)
+    publish_for(cmd, twist(0.0, float("inf"), 0.0, 0.0), 0.2)
+    publish_for(cmd, twist(5.0, 5.0, 0.0, -5.0), 0.3)
+    publish_for(cmd, twist(), 0.3)
+    texts = [r["data"] for r in wire(tmp_path)]
+    assert not [t for t in texts if "nan" in t.lower() or "inf" in t.lower()]
+    assert "rc -100 100 0 100" in texts
+    assert "cmd_vel with NaN/inf dropped" in processes[1].log_text()
+
     # spoofed datagrams from 127.0.0.2 (state with 5 % battery, replies, video junk) change nothing
     spoofer = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     spoofer.bind(("127.0.0.2", 0))
@@ -220,6 +230,12 @@ def test_missing_drone_connects_when_it_appears(tmp_path, ros_env, probe, proces
     assert "connected to the Tello" in driver.log_text()
     texts = [r["data"] for r in wire(tmp_path)]
     assert texts[0] == "command" and "streamon" in texts
+    # land on the floor: the drone's error comes back as the service's message
+    result = probe.call(Trigger, "/tello/land", timeout_s=20.0)
+    assert not result.success and "Not flying" in result.message
+    result = probe.call(Trigger, "/tello/emergency", timeout_s=10.0)
+    assert result.success
+    assert wait_for(lambda: "emergency" in [r["data"] for r in wire(tmp_path)], 5.0)
 
 
 @pytest.mark.parametrize("params, reason", [
