@@ -23,14 +23,6 @@ IMAGE_RATE_HZ = 15.0        # not the default 30, so the test shows the paramete
 LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-@pytest.fixture(autouse=True)
-def large_image_transport(monkeypatch, params_dir):
-    """2 MB best-effort images need the shared-memory profile (params/fastdds.xml): with the
-    default transports most are lost on loopback. Set before ros_env and probe read the
-    environment, for the sim process and the probe alike."""
-    monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", str(params_dir / "fastdds.xml"))
-
-
 def twist(forward: float = 0.0, yaw_rate: float = 0.0) -> Twist:
     msg = Twist()
     msg.linear.x = forward

@@ -39,6 +39,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from tello_driver.dds import apply_large_image_profile
 from tello_driver.calibration import CalibrationError, load_calibration
 from tello_driver.paths import default_camera_file, resolve_param_path
 from tello_driver.rc_mapping import RcMapping, twist_to_rc
@@ -335,6 +336,9 @@ class TelloSimNode(Node):
 
 
 def main(args=None) -> int:
+    # 2 MB images need a larger Fast DDS shared-memory segment on the writer's side, as in the
+    # driver (tello_driver.dds); without it most best-effort frames are lost between processes.
+    apply_large_image_profile()
     rclpy.init(args=args)
     node = None
     code = 0
