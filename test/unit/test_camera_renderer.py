@@ -219,6 +219,19 @@ def test_world_to_optical_follows_the_body_frame_convention():
     np.testing.assert_allclose(r_down[2], [0.0, 0.0, -1.0], atol=1e-12)
 
 
+def test_gate_bars_have_depth_seen_obliquely(clean):
+    """Gates are boxes, not flat frames: looking obliquely through a gate shows much more of
+    the shaded inner side of a bar than seen head-on (then only thin perspective slivers)."""
+    gate = TRACK.gates[0]
+    side = np.array(clean._gate_side_colour, float)
+
+    def side_pixels(image: np.ndarray) -> int:
+        return int((np.abs(image.astype(float) - side).max(axis=2) < 6).sum())
+    head_on = clean.render(gate.position - 1.0 * gate.normal, gate.yaw_rad)
+    oblique = clean.render(gate.position - 0.5 * gate.normal + 0.35 * gate.right, gate.yaw_rad + 0.6)
+    assert side_pixels(oblique) > 3 * side_pixels(head_on)
+
+
 # ---- (c) lighting presets ------------------------------------------------------------------
 
 def test_presets_are_declared_with_their_parameters():

@@ -5,7 +5,8 @@ How a frame is made (all steps are OpenCV primitives, so a frame costs milliseco
    (painter's algorithm): ceiling, walls and floor of a room around the track as textured
    planes (cv2.warpPerspective of a prepared texture through the plane's homography, only over
    the bounding box of the plane, masked by its projected polygon), then the gates far to near,
-   each as four solid bars and the ArUco marker on its white quiet-zone plate. Every polygon is
+   each as four solid bars (boxes GATE_DEPTH_M deep) and the ArUco marker on its white
+   quiet-zone plate. Every polygon is
    clipped against the near plane (and a wide frustum) first, so a plane partly behind the
    camera never wraps around into the image.
 2. Lens distortion: the canvas is remapped into the sensor image through maps precomputed once
@@ -66,6 +67,8 @@ NEAR_M = 0.03            # near clipping plane
 ROOM_MARGIN_M = 3.0      # walls this far beyond the outermost gate / start
 ROOM_HEIGHT_M = 3.0
 GATE_COLOUR_BGR = (20, 110, 245)     # orange
+GATE_DEPTH_M = 0.02                  # bar depth along the gate normal (behind the marker face)
+GATE_SIDE_SHADE = 0.7                # bar sides are less lit than the faces
 PLATE_BACK_BGR = (200, 200, 200)     # back of the marker plate, seen from the exit side
 CANVAS_FILL_BGR = (40, 40, 40)       # only visible with the camera outside the room
 
@@ -116,6 +119,13 @@ def gate_pose_in_optical(gate: Gate, position: np.ndarray, yaw_rad: float, roll_
     r, t = world_to_optical(position, yaw_rad, roll_rad, pitch_rad, camera_pitch_rad,
                             camera_offset_m)
     return r @ gate.position + t, r @ gate_frame_in_world(gate)
+
+
+@dataclass
+class _GateBars:
+    fronts: list[np.ndarray]      # approach faces, in the gate plane
+    backs: list[np.ndarray]       # exit faces, GATE_DEPTH_M behind
+    sides: list[tuple[np.ndarray, np.ndarray, np.ndarray]]   # (corners, point, outward normal)
 
 
 @dataclass
@@ -295,8 +305,9 @@ class CameraRenderer:
             quads.append(_TexturedQuad(origin, axis_u, -ez, length, z_top,
                                        [lit(wall_texture(rng, length, z_top, wall_res))]))
         self._room = quads
-        # gates: bars as solid quads in the gate plane, plate as a textured quad on the
-        # approach face (it sits in the gate plane and is painted after the bars)
+        # gates: four bars, each a box from the gate plane (its approach face, where the marker
+        # sits, so the marker pose is the gate pose) GATE_DEPTH_M toward the exit side; the
+        # plate is a textured quad in the gate plane
         plates: dict[tuple[str, int], list[np.ndarray]] = {}
         self._gates = []
         for gate in self.track.gates:
@@ -311,14 +322,26 @@ class CameraRenderer:
             def rect(r0: float, r1: float, u0: float, u1: float) -> np.ndarray:
                 return np.array([c + r0 * r + u0 * u, c + r1 * r + u0 * u,
                                  c + r1 * r + u1 * u, c + r0 * r + u1 * u])
-            bars = [rect(-h, h, h - bw, h), rect(-h, h, -h, -h + bw),
-                    rect(-h, -h + bw, -h + bw, h - bw), rect(h - bw, h, -h + bw, h - bw)]
+            fronts = [rect(-h, h, h - bw, h), rect(-h, h, -h, -h + bw),
+                      rect(-h, -h + bw, -h + bw, h - bw), rect(h - bw, h, -h + bw, h - bw)]
+            depth = gate.normal * GATE_DEPTH_M
+            sides = []     # (corners, a point on the face, outward normal)
+            for front in fronts:
+                centre = front.mean(axis=0)
+                for i in range(4):
+                    a, b = front[i], front[(i + 1) % 4]
+                    mid = (a + b) / 2
+                    outward = (mid - centre) / np.linalg.norm(mid - centre)
+                    sides.append((np.array([a, b, b + depth, a + depth]), mid, outward))
+            bars = _GateBars(fronts=fronts, backs=[f + depth for f in fronts], sides=sides)
             plate_m = gate.marker_size * plate_cells(gate.marker_dictionary) / marker_cells(
                 gate.marker_dictionary)
             origin = gate.marker_center - r * plate_m / 2 + u * plate_m / 2
             plate = _TexturedQuad(origin, r, -u, plate_m, plate_m, plates[key])
             self._gates.append((gate, bars, plate))
         self._gate_colour = tuple(int(v) for v in lit(np.array([[GATE_COLOUR_BGR]], np.uint8))[0, 0])
+        side = tuple(int(round(c * GATE_SIDE_SHADE)) for c in GATE_COLOUR_BGR)
+        self._gate_side_colour = tuple(int(v) for v in lit(np.array([[side]], np.uint8))[0, 0])
         self._plate_back_colour = tuple(int(v) for v in lit(np.array([[PLATE_BACK_BGR]], np.uint8))[0, 0])
         self._room_template = np.empty((self.room_size[1], self.room_size[0], 3), np.uint8)
         self._room_template[:] = CANVAS_FILL_BGR
@@ -383,12 +406,19 @@ class CameraRenderer:
         cam_world = -r.T @ t
         order = sorted(self._gates, key=lambda g: -float(np.linalg.norm(g[0].position - cam_world)))
         for gate, bars, plate in order:
-            for bar in bars:
-                self._draw_solid(canvas, k, bar, r, t, self._gate_colour)
-            if (cam_world - gate.marker_center) @ gate.normal < 0:   # on the approach side
-                self._draw_textured(canvas, k, plate, r, t, antialias=True)
-            else:
+            # painter's order within a gate: from the approach side the bars' sides lie behind
+            # their front faces, which the plate covers; from the exit side the plate lies
+            # behind the sides, which lie behind the back faces. Sides facing away are culled.
+            approach = (cam_world - gate.position) @ gate.normal < 0
+            if not approach:
                 self._draw_solid(canvas, k, plate.corners(), r, t, self._plate_back_colour)
+            for corners, point, outward in bars.sides:
+                if (cam_world - point) @ outward > 0:
+                    self._draw_solid(canvas, k, corners, r, t, self._gate_side_colour)
+            for face in (bars.fronts if approach else bars.backs):
+                self._draw_solid(canvas, k, face, r, t, self._gate_colour)
+            if approach:
+                self._draw_textured(canvas, k, plate, r, t, antialias=True)
         image = cv2.remap(canvas, self._map1, self._map2, cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_REPLICATE)
         if self.motion_blur:
