@@ -3,20 +3,22 @@
 How a frame is made (all steps are OpenCV primitives, so a frame costs milliseconds):
 1. An ideal pinhole image is painted on a canvas slightly larger than the sensor, far to near
    (painter's algorithm): ceiling, walls and floor of a room around the track as textured
-   planes (cv2.warpPerspective of a prepared texture through the plane's homography, only over
-   the bounding box of the plane, masked by its projected polygon), then the gates far to near,
-   each as four solid bars (boxes GATE_DEPTH_M deep) and the ArUco marker on its white
-   quiet-zone plate. Every polygon is
-   clipped against the near plane (and a wide frustum) first, so a plane partly behind the
-   camera never wraps around into the image.
+   planes at half resolution (cv2.warpPerspective of a prepared texture through the plane's
+   homography, only over the plane's bounding box, masked by its projected polygon), upsampled;
+   then the gates far to near, each as four bars (boxes GATE_DEPTH_M deep) and the ArUco
+   marker on its white quiet-zone plate, supersampled so its edges keep sub-pixel accuracy.
+   Every polygon is clipped against the near plane (and a wide frustum) first, so a plane
+   partly behind the camera never wraps around into the image.
 2. Lens distortion: the canvas is remapped into the sensor image through maps precomputed once
    from the calibration (for each distorted sensor pixel, where its ray lands in the pinhole
    canvas), so a point projected with cv2.projectPoints(K, D) appears exactly there.
 3. Motion blur: the image-space motion of the scene during the exposure (from velocity and yaw
    rate) as a directional line blur; skipped when below a pixel.
-4. Lighting (brightness, colour cast, tone curve, vignetting) and sensor noise from a preset.
-Randomness (textures, noise) comes from one seeded generator: same seed and same calls, same
-images.
+4. Lighting from a preset: brightness, colour cast and tone curve are baked into the textures
+   at construction (they act on scene radiance); vignetting and Gaussian sensor noise are
+   applied to each frame.
+Randomness comes from the seed (one stream for the room's textures, one for the noise): same
+seed and same calls, same images, also across processes.
 """
 from __future__ import annotations
 
