@@ -17,6 +17,7 @@
     controller_timeout_s: 5.0             # no cmd_vel this long while flying -> land; 0 = off
     low_battery_pct: 10                   # battery at or below this while flying -> land; 0 = off
     keepalive_period_s: 5.0               # period of the `battery?` keep-alive (< 15 s auto-land)
+    video_retry_s: 5.0                    # connected but no video frame this long -> streamon again
     connect_retry_s: 1.0                  # period of `command` while the drone is missing
     connect_timeout_s: 0.5                # reply timeout of each connect attempt
     reply_timeout_s: 3.0                  # reply timeout of ordinary commands

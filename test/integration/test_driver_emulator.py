@@ -230,6 +230,13 @@ def test_missing_drone_connects_when_it_appears(tmp_path, ros_env, probe, proces
     assert "connected to the Tello" in driver.log_text()
     texts = [r["data"] for r in wire(tmp_path)]
     assert texts[0] == "command" and "streamon" in texts
+    # parameters are fixed while running (sockets are open): a change is refused with the reason
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    request = SetParameters.Request(parameters=[Parameter(
+        name="cmd_vel_timeout_s", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1.0))])
+    reply = probe.call(SetParameters, "/tello/tello_driver/set_parameters", request, timeout_s=10.0)
+    assert not reply.results[0].successful and "read-only" in reply.results[0].reason
     # land on the floor: the drone's error comes back as the service's message
     result = probe.call(Trigger, "/tello/land", timeout_s=20.0)
     assert not result.success and "Not flying" in result.message

@@ -153,8 +153,17 @@ def test_shutdown_while_flying_hovers_then_lands(drone):
     assert not any(t.startswith("rc") and t != "rc 0 0 0 0" for t in texts[i_land:])
 
 
+def test_streamon_repeated_while_no_video_arrives(drone):
+    s = make(drone, video=True, video_retry_s=0.4)
+    try:
+        assert wait(lambda: s.connected)
+        assert wait(lambda: drone.texts().count("streamon") >= 3, 3.0)
+    finally:
+        s.shutdown()
+
+
 def test_bad_session_config_rejected():
-    for kw in ({"keepalive_period_s": 15.0}, {"low_battery_pct": 101}, {"controller_timeout_s": -1.0},
+    for kw in ({"keepalive_period_s": 15.0}, {"low_battery_pct": 101}, {"controller_timeout_s": -1.0}, {"video_retry_s": 0.0},
                {"state_port": 0}):
         with pytest.raises(ValueError):
             SessionConfig(**kw)

@@ -44,13 +44,14 @@ class SessionConfig:
     land_timeout_s: float = 15.0
     controller_timeout_s: float = 5.0     # no cmd_vel at all while flying -> land (0: off)
     low_battery_pct: int = 10             # battery <= this while flying -> land (0: off)
+    video_retry_s: float = 5.0            # connected but no frame this long -> `streamon` again
 
     def __post_init__(self) -> None:
         for name in ("state_port", "video_port"):
             port = getattr(self, name)
             if not 1 <= port <= 65535:
                 raise ValueError(f"{name} must be a UDP port 1..65535, got {port}")
-        for name in ("connect_retry_s", "connect_timeout_s", "keepalive_period_s",
+        for name in ("connect_retry_s", "connect_timeout_s", "keepalive_period_s", "video_retry_s",
                      "takeoff_timeout_s", "land_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -188,6 +189,7 @@ class TelloSession:
     def _supervise(self) -> None:
         missing_logged_at = -math.inf
         last_keepalive = time.monotonic()
+        last_streamon = time.monotonic()
         failed_keepalives = 0
         cfg = self.config
         address = f"{cfg.command.drone_ip}:{cfg.command.command_port}"
@@ -214,6 +216,7 @@ class TelloSession:
                 self.connected = True
                 failed_keepalives = 0
                 last_keepalive = time.monotonic()
+                last_streamon = time.monotonic()
                 self.log.info(f"connected to the Tello at {address} (SDK mode"
                               f"{', video on' if cfg.video else ''})")
                 continue
@@ -230,6 +233,16 @@ class TelloSession:
                     and now - max(self._last_cmd_vel_s, self._flying_since_s) > cfg.controller_timeout_s):
                 self._request_failsafe(f"no cmd_vel for {cfg.controller_timeout_s:g} s")
                 continue
+            if self.video_rx is not None and now - last_streamon >= cfg.video_retry_s:
+                latest = self.video_rx.latest()
+                if latest is None or now - latest.decoded_monotonic_s > cfg.video_retry_s:
+                    # a lost `streamon` (or a drone that restarted its stream): ask again
+                    self.log.warning(f"no video for {cfg.video_retry_s:g} s; sending streamon again")
+                    last_streamon = now
+                    if not self.commander.busy:
+                        self._send_logged("streamon")
+                    continue
+                last_streamon = now
             if now - last_keepalive >= cfg.keepalive_period_s:
                 last_keepalive = now
                 if not self.commander.busy:   # a command in flight is itself the keep-alive
