@@ -120,11 +120,13 @@ class TelloDriverNode(Node):
     def _log_stats(self) -> None:
         """A line every 10 s: what a user checks first when the video seems slow."""
         rx = self.session.video_rx
-        if rx is None or not self.session.connected:
+        if rx is None:
             return
         now, frames = time.monotonic(), rx.decoder.frames_decoded
         t0, f0 = self._stats_last
         self._stats_last = (now, frames)
+        if not self.session.connected:
+            return
         d = rx.decoder
         self.get_logger().info(
             f"video {(frames - f0) / (now - t0):.1f} fps, decode {1000 * d.decode_time_s / max(1, frames):.1f} "
