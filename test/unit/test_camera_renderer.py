@@ -116,6 +116,12 @@ def test_marker_pose_from_solvepnp_matches_render_pose(clean, view):
         assert err_deg < 4.0
     else:
         assert err_deg < 1.0, f"{view}: marker orientation off by {err_deg:.2f} deg"
+        # and the conventions' recipe (gate centre = marker + R (-offset)) lands on the ground
+        # truth of gate_pose
+        r_est = cv2.Rodrigues(rvec)[0]
+        centre = tvec.ravel() + r_est @ np.array([-GATE.marker_offset[0], -GATE.marker_offset[1], 0.0])
+        centre_true, _ = gate_pose_in_optical(GATE, position, yaw)
+        assert np.linalg.norm(centre - centre_true) * 1000 < 10.0
 
 
 def test_front_view_orientation_is_ill_conditioned_for_any_renderer():
