@@ -34,7 +34,7 @@ from .calibration import CalibrationError, load_calibration
 from .parameters import PARAMETERS
 from .paths import default_camera_file, resolve_param_path
 from .rc_mapping import RcMapping
-from .ros_msgs import CAMERA_FRAME, bgr_image_msg, camera_info_msg
+from .ros_msgs import bgr_image_msg, camera_info_msg
 from .sdk import CommandConfig, RcStreamConfig
 from .session import SessionConfig, TelloSession
 from .state import StateSample
