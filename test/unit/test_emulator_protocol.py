@@ -110,6 +110,20 @@ def test_go_and_bad_arguments(proto):
     assert proto.world.state.position[1] - y0 == pytest.approx(0.4, abs=0.08)   # y is left
 
 
+def test_stop_cancels_a_move(proto):
+    proto.handle("command", HOST)
+    proto.handle("takeoff", HOST)
+    run(proto, 4.0)
+    x0 = proto.world.state.position[0]
+    assert proto.handle("forward 200", HOST) is None
+    run(proto, 1.0)
+    assert proto.handle("stop", HOST) == "ok"
+    replies = run(proto, 3.0)
+    assert replies == ["error Stopped"]                        # the interrupted move's answer
+    assert proto.world.state.position[0] - x0 < 1.2            # never got near 2 m
+    assert not proto.world.busy
+
+
 def test_emergency_stops_motors(proto):
     proto.handle("command", HOST)
     proto.handle("takeoff", HOST)

@@ -91,8 +91,7 @@ class SdkProtocol:
             return "ok"
         if name == "stop":
             self._fail_pending("error Stopped")
-            w.dynamics._cancel_moves()  # noqa: SLF001 - `stop` cancels a move in flight
-            w.hover()
+            w.stop()                   # cancels a move in flight, then hovers
             return "ok"
         if self._pending is not None and name != "land":
             return "error Motor busy"
