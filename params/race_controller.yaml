@@ -10,7 +10,7 @@
     camera_pitch_rad: 0.0        # camera pitched down
     camera_offset_m: 0.035       # camera ahead of base_link
     drone_frame.alpha1_rad: 0.197396
-    drone_frame.yaw_gain: 5.235602
+    drone_frame.yaw_gain: 2.0            # paper 300 rc per unit x/z = 5.24 rad/s per rad: with 0.1-0.15 s video latency and the 0.25 s yaw response that gain limit-cycles (phase margin < 0); 2.0 leaves ~45 deg
     drone_frame.rotate_max_yaw_rate_radps: 0.69808
     drone_frame.up_gain: 0.625
     drone_frame.max_up_mps: 0.5
@@ -45,12 +45,12 @@
     gate_frame.delta2_m: 0.15
     gate_frame.pivot_tolerance_m: 0.2
     gate_frame.dt2_s: 0.3
-    gate_frame.t3_s: 2.0
+    gate_frame.t3_s: 3.0                 # paper 2 s (code 2.5 s): the marker leaves the view ~0.5 m before the gate and the drone may still be below 0.3 m/s; 2 s ended before the pass in the sim
     gate_frame.lateral_gain: 0.714286
-    gate_frame.along_gain_far: 0.285714
+    gate_frame.along_gain_far: 0.6       # paper 1/35 rc per mm = 0.29 /s: a 3.5 s time constant to the pivot; 0.6 halves the lap
     gate_frame.along_gain_near: 2.0
     gate_frame.pivot_max_speed_mps: 0.25
-    gate_frame.yaw_gain: 5.235602
+    gate_frame.yaw_gain: 2.0             # paper 5.24 rad/s per rad limit-cycles with the video latency (see drone_frame.yaw_gain)
     gate_frame.max_yaw_rate_radps: 0.8726
     gate_frame.up_gain: 1.0
     gate_frame.max_up_mps: 0.5

@@ -131,3 +131,25 @@ def test_bad_parameters_at_start_up_exit_non_zero_with_the_reason(ros_env, proce
     proc.popen.wait(30)
     assert proc.returncode() == 2
     assert "unknown strategy 'zigzag'" in proc.log_text()
+
+
+def test_a_switch_during_fly_through_waits_for_the_gate(ros_env, probe, processes, params_dir, tmp_path):
+    proc = start_node("race_controller", ros_env, namespace=NS, params_files=[params_dir / "race_controller.yaml"],
+                      params={"strategy": "drone_frame", "gates_total": 3, "drone_frame.t5_s": 1.5},
+                      log_dir=tmp_path)
+    processes.append(proc)
+    probe.subscribe(String, f"{NS}/phase", LATCHED)
+    probe.subscribe(Int32, f"{NS}/gates_passed", LATCHED)
+    pub = probe.publisher(PoseStamped, f"{NS}/gate_pose", qos_profile_sensor_data)
+    assert probe.wait_for(lambda: bool(phases(probe)), 30.0), proc.log_text()
+    assert probe.call(Trigger, f"{NS}/start").success
+    # centred 0.72 m before the gate, facing it: straight into fly_through
+    assert probe.wait_for(lambda: (pub.publish(gate_pose(probe, 0.0, 0.685)) or True)
+                          and phases(probe)[-1] == "drone_frame:fly_through", 5.0), phases(probe)
+    t0 = time.monotonic()
+    assert set_param(probe, "strategy", "gate_frame").successful
+    assert probe.wait_for(lambda: phases(probe)[-1] == "gate_frame:go_to_pivot", 10.0), phases(probe)
+    assert time.monotonic() - t0 > 1.0                       # fly_through (1.5 s) completed first
+    seq = phases(probe)
+    assert seq.index("drone_frame:fly_through") < seq.index("gate_frame:switching")
+    assert probe.latest(f"{NS}/gates_passed").data == 1      # the gate counted, and kept

@@ -112,3 +112,13 @@ def test_bad_parameters_are_rejected_with_the_reason():
         config_from_parameters("drone_frame", {"drone_frame.nonsense": 1.0})
     with pytest.raises(ValueError, match="hysteresis"):
         config_from_parameters("drone_frame", {"drone_frame.face_exit_sin": 0.3})
+
+
+def test_an_older_observation_never_replaces_a_newer_one():
+    from race_control.strategies import DroneFrameStrategy
+    s = DroneFrameStrategy()
+    s.reset(0.0)
+    s.step(GateObservation(1.0, np.array([2.0, 0.0, 0.0]), 0.0), 1.0)
+    s.step(GateObservation(0.2, np.array([2.0, 1.0, 0.0]), 0.0), 1.05)     # late: stamped 0.8 s earlier
+    assert s.last_gate.stamp_s == 1.0
+    assert s.step(None, 1.1).forward_mps > 0.0                               # still approaching, not lost

@@ -89,6 +89,7 @@ class RaceController(Node):
         self._published_phase = ""
         self._gates_reported = -1
         self._rejected_nan = 0
+        self._pending_switch: str | None = None
 
         latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -113,6 +114,8 @@ class RaceController(Node):
     def _command(self, gate, now_s: float) -> VelocityCommand:
         if not self._running:
             return VelocityCommand()
+        if self._pending_switch is not None and self._strategy.phase != "fly_through":
+            self._apply_switch(now_s)
         if now_s < self._hover_until_s:          # a strategy switch hovers first
             return VelocityCommand()
         if self._hover_until_s > -math.inf:      # the hover is over: the new strategy starts now
@@ -182,6 +185,18 @@ class RaceController(Node):
         return response
 
     # --- parameters ---------------------------------------------------------------------------
+    def _apply_switch(self, now_s: float) -> None:
+        name, self._pending_switch = self._pending_switch, None
+        passed = self._strategy.gates_passed
+        self._strategy = make_strategy(name, self._values, int(self._values["gates_total"]))
+        self._strategy.gates_passed = passed
+        if self._running:
+            self._hover_until_s = now_s + float(self._values["switch_hover_s"])
+        self.get_logger().info(f"switching to {name}: hover {self._values['switch_hover_s']} s, "
+                               f"then {self._strategy.first_phase} (gates passed {passed})")
+        self._cmd_pub.publish(to_twist(VelocityCommand()))
+        self._publish_phase()
+
     def _on_set_parameters(self, params) -> SetParametersResult:
         values = dict(self._values)
         for param in params:
@@ -194,19 +209,18 @@ class RaceController(Node):
             _check_node_params(values)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        old = self._values
         self._values = values
         now = self._now_s()
-        if values["strategy"] != old["strategy"]:
-            passed = self._strategy.gates_passed
-            self._strategy = make_strategy(values["strategy"], values, int(values["gates_total"]))
-            self._strategy.gates_passed = passed
-            self._hover_until_s = now + float(values["switch_hover_s"])
-            self.get_logger().info(f"switching to {values['strategy']}: hover {values['switch_hover_s']} s, "
-                                   f"then {self._strategy.first_phase} (gates passed {passed})")
-            self._cmd_pub.publish(to_twist(VelocityCommand()))
-            self._publish_phase()
-        else:
+        if values["strategy"] != self._strategy.name:
+            self._pending_switch = values["strategy"]
+            if self._running and self._strategy.phase == "fly_through":
+                # never stop in the middle of a gate: the blind straight flight completes first
+                self.get_logger().info(f"switch to {values['strategy']} after the gate in progress")
+            else:
+                self._apply_switch(now)
+        elif self._pending_switch is not None:
+            self._pending_switch = None          # switched back before the deferred switch happened
+        if values["strategy"] == self._strategy.name:
             # gains of the running strategy apply from the next step; the phase is kept
             name = values["strategy"]
             config = config_from_parameters(name, values)

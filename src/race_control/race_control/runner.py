@@ -385,7 +385,7 @@ def run(args) -> int:
     out = Path(args.out)
     log_dir = out / "logs"
     log_dir.mkdir(parents=True, exist_ok=True)
-    for stale in ("report.json", "events.jsonl", "track.png", "onboard.mp4"):
+    for stale in ("report.json", "events.jsonl", "phases.jsonl", "track.png", "onboard.mp4"):
         (out / stale).unlink(missing_ok=True)
     domain_id = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
     env = ros_env(domain_id)
@@ -406,6 +406,7 @@ def run(args) -> int:
     airborne = False
     started = False
     wall0 = time.monotonic()
+    sim_elapsed = race_wall = 0.0
     try:
         procs = _start_graph(args, track_path, track, env, log_dir)
         monitor = Monitor(domain_id, args.namespace, use_sim_time=sim, video=not args.no_video,
@@ -474,6 +475,7 @@ def run(args) -> int:
                     break
                 monitor.say("the strategy is done but the referee has not seen every gate")
                 break
+            sim_elapsed, race_wall = elapsed, time.monotonic() - wall_start
             if elapsed > args.timeout:
                 record.timed_out = True
                 monitor.say(f"timeout after {args.timeout} s")
@@ -527,6 +529,7 @@ def run(args) -> int:
     report = build_report(record)
     write_report(report, out / "report.json")
     write_events(record.events, out / "events.jsonl")
+    write_events([{"t": round(t, 4), "phase": ph} for t, ph in phases], out / "phases.jsonl")
     try:
         from .plots import draw_track
         lap = report["lap_time_s"]
@@ -541,7 +544,9 @@ def run(args) -> int:
     print(f"tello-race: {report['result']}, {report['gates_passed']}/{report['gates_total']} gates, "
           f"collisions {report['collisions']}, lap {report['lap_time_s']} s, latency p50 "
           f"{report['latency_ms']['p50']} ms p99 {report['latency_ms']['p99']} ms, "
-          f"{time.monotonic() - wall0:.1f} s wall -> {out}/report.json"
+          f"{time.monotonic() - wall0:.1f} s wall"
+          + (f", sim {sim_elapsed:.1f} s in {race_wall:.1f} s wall (x{sim_elapsed / race_wall:.2f})"
+             if race_wall > 0 else "") + f" -> {out}/report.json"
           + ("" if not record.error else f"\ntello-race: error: {record.error}"), flush=True)
     return EXIT_ALL_GATES if report["gates_passed"] >= report["gates_total"] and not record.error else EXIT_NOT_ALL
 

@@ -267,7 +267,9 @@ class PhasedStrategy:
     def step(self, gate: GateObservation | None, now_s: float) -> VelocityCommand:
         if not self._started:
             self.reset(now_s, self.gates_passed)
-        if gate is not None and self._accept(gate):
+        # an observation older than the one held is stale news (reordered or late): never step back
+        if gate is not None and (self.last_gate is None or gate.stamp_s > self.last_gate.stamp_s) \
+                and self._accept(gate):
             self.last_gate = gate
         if self.done:
             self._enter("done", now_s)

@@ -1,0 +1,82 @@
+"""Closed loop over real DDS: `tello-race sim` (tello_sim + gate_detector + race_controller, each
+its own process) flies three_gates.yaml in daylight. What a user cares about: every gate passed,
+no crash, result finished, exit 0, and a report that agrees with the race_events it recorded."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from race_control.report import read_events
+
+pytestmark = pytest.mark.slow
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def run_race(ros_env, out: Path, *args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess:
+    argv = [sys.executable, "-m", "race_control.runner", "sim", "--track",
+            str(REPO / "params" / "tracks" / "three_gates.yaml"), "--lighting", "daylight", "--seed", "1",
+            "--no-video", "--timeout", "75", "--out", str(out), *args]
+    proc = subprocess.run(argv, env=ros_env, cwd=REPO, capture_output=True, text=True, timeout=timeout_s)
+    sys.stdout.write(proc.stdout[-3000:])
+    sys.stderr.write(proc.stderr[-3000:])
+    for log in sorted((out / "logs").glob("*.log")) if proc.returncode else []:
+        sys.stderr.write(f"\n----- {log.name} -----\n{log.read_text(errors='replace')[-2500:]}\n")
+    return proc
+
+
+def check_report_against_events(out: Path, strategy: str) -> dict:
+    report = json.loads((out / "report.json").read_text())
+    events = read_events(out / "events.jsonl")
+    passes = [e for e in events if e["type"] == "gate_passed"]
+    finished = [e for e in events if e["type"] == "finished"]
+    assert report["strategy"] == strategy and report["track"] == "three_gates"
+    assert report["lighting"] == "daylight" and report["seed"] == 1
+    assert report["result"] == "finished"
+    assert not [e for e in events if e["type"] == "crash"], events
+    assert report["gates_total"] == 3 and report["gates_passed"] == 3
+    assert [p["gate"] for p in report["passes"]] == [0, 1, 2] == [e["gate"] for e in passes]
+    for r, e in zip(report["passes"], passes):
+        assert r["t"] == pytest.approx(e["t"]) and r["offset_m"] == pytest.approx(e["offset_m"])
+        assert r["collision"] == e["collision"]
+        assert abs(r["offset_m"][0]) < 0.2 and abs(r["offset_m"][1]) < 0.2     # inside the 0.4 m opening
+    assert report["collisions"] == sum(1 for e in events if e["type"] == "collision")
+    assert len(finished) == 1 and report["lap_time_s"] == pytest.approx(finished[0]["lap_time_s"])
+    assert 0.0 < report["lap_time_s"] < passes[-1]["t"]
+    assert report["perception"]["frames"] > 100 and report["perception"]["detect_ms_p50"] > 0
+    assert report["latency_ms"]["p50"] is not None and report["latency_ms"]["p50"] >= 0
+    assert (out / "track.png").stat().st_size > 10_000
+    return report
+
+
+@pytest.mark.parametrize("strategy", ["drone_frame", "gate_frame"])
+def test_each_strategy_flies_three_gates(ros_env, tmp_path, strategy):
+    out = tmp_path / strategy
+    proc = run_race(ros_env, out, "--strategy", strategy)
+    assert proc.returncode == 0, f"exit {proc.returncode}"
+    check_report_against_events(out, strategy)
+    phases = [json.loads(line)["phase"] for line in (out / "phases.jsonl").read_text().splitlines()]
+    assert f"{strategy}:fly_through" in phases
+
+
+def test_switching_strategy_mid_flight_still_finishes(ros_env, tmp_path):
+    """drone_frame takes off and approaches gate 0; 4 s after start the controller's `strategy`
+    parameter is set to gate_frame over the parameter service (what `ros2 param set` does): the
+    drone hovers, then gate_frame flies the whole track."""
+    out = tmp_path / "switch"
+    proc = run_race(ros_env, out, "--strategy", "drone_frame", "--switch-strategy-at", "4:gate_frame")
+    assert proc.returncode == 0, f"exit {proc.returncode}"
+    assert "switch strategy to gate_frame: ok" in proc.stdout
+    check_report_against_events(out, "drone_frame")
+    timeline = [json.loads(line) for line in (out / "phases.jsonl").read_text().splitlines()]
+    names = [p["phase"] for p in timeline]
+    assert "drone_frame:approach" in names
+    i = names.index("gate_frame:switching")
+    assert names[i + 1] == "gate_frame:go_to_pivot"                  # hover first, then its first phase
+    assert "gate_frame:fly_through" in names[i:]
+    passes = [e for e in read_events(out / "events.jsonl") if e["type"] == "gate_passed"]
+    assert passes[-1]["t"] > timeline[i]["t"]                        # gate_frame flew at least the last gate

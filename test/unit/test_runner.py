@@ -1,0 +1,59 @@
+"""tello-race without ROS: what is refused before anything starts (exit code 2)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from race_control.runner import EXIT_CONFIG, build_parser, main
+
+
+def test_bad_track_is_exit_2_with_the_reason(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    good = (Path(__file__).resolve().parents[2] / "params" / "tracks" / "three_gates.yaml").read_text()
+    broken = good.replace("position: [2.0, 0.2, 1.0]", "position: [2.0, 0.2]")
+    assert broken != good                                        # gate 0 really lost its height
+    bad.write_text(broken)
+    assert main(["sim", "--track", str(bad), "--out", str(tmp_path / "out")]) == EXIT_CONFIG
+    err = capsys.readouterr().err
+    assert "bad track" in err and "position" in err
+    assert not (tmp_path / "out").exists()                      # nothing was started or written
+
+
+def test_missing_track_file_is_exit_2(tmp_path, capsys):
+    assert main(["sim", "--track", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "o")]) == EXIT_CONFIG
+    assert "cannot read" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    ["sim", "--strategy", "zigzag"],
+    ["sim", "--lighting", "moonlight"],
+    ["sim", "--seed", "one"],
+    ["fly"],
+    ["sim", "--controller-param", "novalue"],
+])
+def test_bad_arguments_exit_2(argv):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+
+
+@pytest.mark.parametrize("argv, reason", [
+    (["sim", "--switch-strategy-at", "5:zigzag"], "unknown strategy 'zigzag'"),
+    (["sim", "--timeout", "0"], "--timeout"),
+    (["sim", "--realtime-factor", "0"], "--realtime-factor"),
+    (["sim", "--controller-param", "gate_frame.d1_m=-1"], "d1_m"),
+    (["sim", "--controller-param", "drone_frame.lost_behaviour=panic"], "lost_behaviour"),
+    (["tello", "--domain-id", "999"], "--domain-id"),
+])
+def test_bad_configuration_exit_2_with_the_reason(tmp_path, capsys, argv, reason):
+    assert main(argv + ["--out", str(tmp_path / "o")]) == EXIT_CONFIG
+    assert reason in capsys.readouterr().err
+
+
+def test_defaults_match_design():
+    args = build_parser().parse_args(["sim"])
+    assert args.strategy == "drone_frame" and args.lighting == "daylight" and args.namespace == "/tello"
+    assert args.timeout == 90.0 and args.no_video is False
+    t = build_parser().parse_args(["tello", "--drone-ip", "127.0.0.1", "--driver-param", "command_port=18889"])
+    assert t.drone_ip == "127.0.0.1" and t.driver_param == [("command_port", 18889)]
