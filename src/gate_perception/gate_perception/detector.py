@@ -79,6 +79,7 @@ class DetectorConfig:
     roi_min_px: int = 48
     rescan_period: int = 10             # frames between full-frame searches while tracking
     search_scale: float = 0.5           # lost-mode full-frame search resolution factor
+    search_subsample: bool = True       # downscale by taking pixels (green channel), not by area resize
     thresh_win_min: int = 5             # adaptive threshold window(s), in pixels of the searched image
     thresh_win_max: int = 5
     thresh_win_step: int = 10
@@ -228,6 +229,9 @@ def solve_marker_pose(corners_px: np.ndarray, geometry: GateGeometry, camera_mat
             log_w[k] -= tilt * tilt / (2 * math.radians(UPRIGHT_SIGMA_DEG) ** 2)
     w = np.exp(log_w - log_w.max())
     w /= w.sum()
+    if w.min() < 1e-4:     # one solution clearly wins: no blending
+        k = int(np.argmax(w))
+        return (r1, t1, e1) if k == 0 else (r2, t2, e2)
     q1, q2 = rotation_to_quaternion(r1), rotation_to_quaternion(r2)
     if q1 @ q2 < 0:
         q2 = -q2
@@ -278,10 +282,7 @@ class GateDetector:
         # modules across a marker, black border included (6 for 4x4, 7 for 5x5 / ARUCO_ORIGINAL)
         self._modules = int(self._dictionary.markerSize) + 2
         self._full = cv2.aruco.ArucoDetector(self._dictionary, self._full_parameters())
-        self._roi_params = self._base_parameters()
-        self._roi_params.minMarkerPerimeterRate = 0.2
-        self._roi_params.maxMarkerPerimeterRate = 4.0
-        self._roi = cv2.aruco.ArucoDetector(self._dictionary, self._roi_params)
+        self._roi_detectors: dict[int, object] = {}
         self._tracks: list[_Track] = []
         self._frames_since_full = 0
         self._shape: tuple[int, int] | None = None
@@ -367,15 +368,18 @@ class GateDetector:
     def _search_full(self, gray: GrayView) -> list[tuple[int, np.ndarray]]:
         scale = self.config.search_scale
         if scale < 1.0:
-            small = cv2.resize(gray.full(), None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+            small = gray.downscaled(scale, self.config.search_subsample)
         else:
             small = gray.full()
         self._set_full_perimeter_rate(small.shape)
         corners, ids, rejected = self._full.detectMarkers(small)
         found = markers_from_aruco(corners, ids)
         if scale < 1.0:
-            # pixel centres: full = (small + 0.5) / scale - 0.5
+            # pixel centres: full = (small + 0.5) / scale - 0.5; then the corners again from a
+            # full-resolution window (the decimated ones are off by up to ~2 px, too far for
+            # the edge refinement to start from)
             found = [(i, (c + 0.5) / scale - 0.5) for i, c in found]
+            found = [self._search_window(gray, c, i) or (i, c) for i, c in found]
             found += self._verify_rejected(gray, rejected, scale, found)
         return [(i, self._refine(gray, c)) for i, c in found]
 
@@ -415,12 +419,14 @@ class GateDetector:
         # the threshold window follows the marker's module size
         module = side / self._modules
         win = _odd(min(max(module * 1.5, 5), 41))
-        p = self._roi_params
-        if p.adaptiveThreshWinSizeMin != win:
-            p.adaptiveThreshWinSizeMin = win
-            p.adaptiveThreshWinSizeMax = win
-            self._roi.setDetectorParameters(p)
-        corners, ids, _ = self._roi.detectMarkers(gray.crop(x0, y0, x1, y1))
+        detector = self._roi_detectors.get(win)
+        if detector is None:     # one detector per window size: no parameter copy per call
+            p = self._base_parameters()
+            p.minMarkerPerimeterRate = 0.2
+            p.maxMarkerPerimeterRate = 4.0
+            p.adaptiveThreshWinSizeMin = p.adaptiveThreshWinSizeMax = win
+            detector = self._roi_detectors[win] = cv2.aruco.ArucoDetector(self._dictionary, p)
+        corners, ids, _ = detector.detectMarkers(gray.crop(x0, y0, x1, y1))
         hits = [(i, c + (x0, y0)) for i, c in markers_from_aruco(corners, ids) if marker_id is None or i == marker_id]
         if not hits:
             return None

@@ -74,6 +74,24 @@ class GrayView:
             self._full = to_gray(self._image)
         return self._full
 
+    def downscaled(self, scale: float, subsample: bool = False) -> np.ndarray:
+        """The gray image resized by `scale`. `subsample` with scale 1/n (n integer) takes every
+        n-th pixel of the green channel (a fifth of the cost of an area resize of a colour
+        frame; aliasing does not matter for finding marker candidates, whose corners are then
+        refined on the full image); otherwise INTER_AREA, from colour resizing first and
+        converting the small image (both linear; converting a quarter of the pixels is the
+        cheaper order)."""
+        import cv2
+        n = round(1.0 / scale)
+        if subsample and abs(n * scale - 1.0) < 1e-9:
+            if self._full is not None:
+                return np.ascontiguousarray(self._full[::n, ::n])
+            return np.ascontiguousarray(self._image[::n, ::n, 1])
+        if self._full is not None:
+            return cv2.resize(self._full, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        small = cv2.resize(self._image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        return to_gray(small)
+
     def crop(self, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
         """Gray pixels [y0:y1, x0:x1] (clipped to the image)."""
         h, w = self.shape

@@ -72,7 +72,8 @@ def refine_corners_by_edges(gray: np.ndarray, origin: np.ndarray, corners: np.nd
     grad = np.maximum(prof[..., 1:] - prof[..., :-1], 0.0)                                   # rising only
     weight = grad.sum(axis=2)                                                               # (4, S)
     off = (grad @ mids) / np.maximum(weight, 1e-9)
-    good = (weight > 5.0) & (weight > 0.5 * np.median(weight, axis=1, keepdims=True))
+    # a sample without a clear rising edge (glare, blur, the bar behind) does not vote
+    good = (weight > 5.0) & (weight > 0.4 * weight.mean(axis=1, keepdims=True))
     if good.sum(axis=1).min() < 4:
         return None
     edge = base + off[..., None] * normals[:, None, :] + origin                              # (4, S, 2)
