@@ -150,6 +150,8 @@ class _TexturedQuad:
 def _clip_polygon(points: np.ndarray, planes: np.ndarray) -> np.ndarray:
     """Sutherland-Hodgman: keep the part of a convex polygon (N,3) with n.p + d >= 0 for each
     plane row (nx, ny, nz, d)."""
+    if np.all(points @ planes[:, :3].T + planes[:, 3] >= 0):
+        return points                     # the common case: wholly inside, one matrix product
     poly = points
     for plane in planes:
         if len(poly) == 0:
