@@ -10,11 +10,14 @@
     expected_id: -1                  # marker id of the gate to report when selection = expected_id
     track: ""                        # optional params/tracks file: per-id geometry + dictionary; other ids ignored
     camera_file: ""                  # fallback intrinsics when camera_info is missing/zero ("" = params/camera/tello_960x720.yaml)
-    # speed levers (test/benchmarks/bench_perception.py measures them)
+    # speed and accuracy levers (test/benchmarks/bench_perception.py measures them)
     tracking: true                   # search windows around the predicted markers, full frame when lost
-    search_scale: 0.5                # full-frame search on an image downscaled by this, corners refined at full size
-    rescan_period: 10                # frames between full-frame searches while tracking (finds new gates)
-    roi_margin: 0.6                  # tracking window: marker sides added on each side of the prediction
+    search_scale: 0.5                # lost-mode full-frame search resolution; hits re-detected at full size
+    search_subsample: true           # ... by taking every other green pixel instead of an area resize
+    rescan_period: 15                # frames between full-frame searches while tracking (finds new gates)
+    roi_margin: 0.5                  # tracking window: marker sides added on each side of the prediction
+    roi_search_px: 48.0              # tracked markers > 2x this are searched on every n-th pixel (0: never)
     thresh_win: 5                    # adaptive threshold window (px of the searched image)
-    upright_prior: true              # IPPE ambiguity: prefer the upright gate when both poses fit
+    edge_refine: true                # corners from lines fitted to the marker's outer edges
+    upright_prior: true              # head-on IPPE ambiguity: weigh the solutions by gate uprightness
     stats_period_s: 10.0             # log detect_ms p50 this often

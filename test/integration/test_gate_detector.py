@@ -3,6 +3,7 @@ gate gets gate_pose stamped with the image's stamp, within 3 cm of the ground-tr
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -76,3 +77,94 @@ def test_gate_pose_has_the_image_stamp_and_matches_ground_truth(ros_env, process
     assert max(errors) < 0.03, f"gate centre error up to {max(errors) * 1e3:.0f} mm (median " \
                                f"{np.median(errors) * 1e3:.0f} mm)"
     probe.call(Trigger, f"{NS}/land", timeout_s=30.0)
+
+
+def _image(encoding: str, image: np.ndarray, stamp_s: float) -> Image:
+    from tello_driver.ros_msgs import stamp_from_seconds
+    msg = Image()
+    msg.header.stamp = stamp_from_seconds(stamp_s)
+    msg.header.frame_id = "camera_optical_frame"
+    msg.height, msg.width = image.shape[:2]
+    msg.encoding = encoding
+    msg.step = image.shape[1] * (1 if image.ndim == 2 else 3)
+    msg.data = np.ascontiguousarray(image).tobytes()
+    return msg
+
+
+def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(ros_env, processes, probe, params_dir,
+                                                                        tmp_path):
+    """No camera_info at all (intrinsics from the camera file, with a warning); bgr8, rgb8 and
+    mono8 frames give the same gate; bad frames are skipped with a warning and no crash;
+    debug_image flows once someone subscribes."""
+    from rclpy.qos import qos_profile_sensor_data
+    from tello_driver.calibration import load_calibration
+    from tello_sim.camera import CameraRenderer
+    track = load_track(params_dir / "tracks" / "three_gates.yaml")
+    calib = load_calibration(params_dir / "camera" / "tello_960x720.yaml")
+    position, yaw = np.array([0.6, 0.1, 1.0]), 0.0
+    bgr = CameraRenderer(track, calib, seed=5).render(position, yaw)
+    p_true, _ = gate_pose_in_optical(track.gates[0], position, yaw)
+
+    proc = start_node("gate_detector", ros_env, namespace=NS, params_files=[params_dir / "gate_detector.yaml"],
+                      log_dir=tmp_path)
+    processes.append(proc)
+    probe.subscribe(PoseStamped, f"{NS}/gate_pose")
+    probe.subscribe(Float64, f"{NS}/detect_ms", qos=10)
+    pub = probe.publisher(Image, f"{NS}/image_raw", qos_profile_sensor_data)
+    bad = Image(encoding="yuv422", width=4, height=2, step=8, data=bytes(16))
+    short = _image("bgr8", bgr, 1.0)
+    short.data = short.data[:-7]
+    empty = Image(encoding="bgr8", width=0, height=0, step=0)
+    frames = [("bgr8", bgr), ("rgb8", bgr[:, :, ::-1]), ("mono8", bgr[:, :, 1])]
+    stamp = 10.0
+    got: dict[str, PoseStamped] = {}
+    for encoding, image in frames:
+        def arrived(stamp_s=stamp):
+            return any(seconds_from_stamp(m.header.stamp) == stamp_s for _, m in probe.snapshot(f"{NS}/gate_pose"))
+        for _ in range(100):   # best effort: repeat until the node is up and the frame got through
+            pub.publish(_image(encoding, image, stamp))
+            if probe.wait_for(arrived, 0.2):
+                break
+        assert arrived(), f"no gate_pose for the {encoding} frame"
+        got[encoding] = next(m for _, m in probe.snapshot(f"{NS}/gate_pose") if seconds_from_stamp(m.header.stamp) == stamp)
+        stamp += 1.0
+    # bad frames: each one until its warning shows (best effort may drop a 2 MB frame)
+    for msg, why in ((bad, "unsupported encoding 'yuv422'"), (short, "needs 2073600"), (empty, "empty image")):
+        for _ in range(50):
+            pub.publish(msg)
+            if probe.wait_for(lambda: why in proc.log_text(), 0.2):
+                break
+        assert why in proc.log_text(), f"no warning for {why}"
+    for _ in range(30):        # a burst of the same bad frame: the warning is throttled
+        pub.publish(bad)
+    time.sleep(0.5)
+    for encoding, msg in got.items():
+        p = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
+        assert np.linalg.norm(p - p_true) < 0.03, f"{encoding}: {p} vs {p_true}"
+
+    probe.subscribe(Image, f"{NS}/debug_image")
+    for _ in range(100):
+        pub.publish(_image("bgr8", bgr, stamp))
+        if probe.wait_for(lambda: probe.count(f"{NS}/debug_image") > 0, 0.2):
+            break
+    debug = probe.latest(f"{NS}/debug_image")
+    assert debug is not None and (debug.width, debug.height, debug.encoding) == (960, 720, "bgr8")
+    assert proc.alive(), "the detector died"
+    proc.stop()
+    log = proc.log_text()
+    assert "no camera_info received: using the intrinsics of the camera file" in log
+    assert log.count("unsupported encoding") == 1, "warnings are not throttled"
+
+
+def test_invalid_parameters_are_rejected_at_start(ros_env, params_dir, tmp_path):
+    for bad, why in (({"selection": "closest"}, "selection 'closest'"),
+                     ({"dictionary": "DICT_NOPE"}, "DICT_NOPE"),
+                     ({"track": "no_such_track.yaml"}, "track")):
+        proc = start_node("gate_detector", ros_env, namespace=NS, params_files=[params_dir / "gate_detector.yaml"],
+                          params=bad, log_dir=tmp_path, name=f"gate_detector_{list(bad)[0]}")
+        try:
+            proc.popen.wait(30.0)
+        finally:
+            proc.stop()
+        assert proc.returncode() == 2, f"{bad}: exit code {proc.returncode()}"
+        assert "invalid parameters" in proc.log_text() and why in proc.log_text()

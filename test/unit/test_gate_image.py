@@ -65,3 +65,23 @@ def test_non_buffer_data_is_rejected():
 def test_to_gray_rejects_other_shapes():
     with pytest.raises(ImageError):
         to_gray(np.zeros((4, 4, 4), dtype=np.uint8))
+
+
+def test_gray_view_converts_only_what_is_read():
+    from gate_perception.image import GrayView
+    import cv2
+    img = np.random.default_rng(1).integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    view = GrayView(img)
+    assert view.shape == (40, 60)
+    assert np.array_equal(view.crop(-5, 3, 20, 70), gray[3:40, 0:20])          # clipped
+    assert np.array_equal(view.crop(2, 4, 30, 20, step=3), gray[4:20:3, 2:30:3])
+    assert np.array_equal(view.downscaled(0.5, subsample=True), img[::2, ::2, 1])
+    assert np.abs(view.downscaled(0.5).astype(int) -
+                  cv2.resize(gray, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)).max() <= 1
+    assert np.array_equal(view.full(), gray)
+    assert np.array_equal(view.crop(2, 4, 30, 20, step=3), gray[4:20:3, 2:30:3])   # from the full gray now
+    mono = GrayView(gray)
+    assert mono.full() is gray and np.array_equal(mono.downscaled(0.5, subsample=True), gray[::2, ::2])
+    with pytest.raises(ImageError):
+        GrayView(np.zeros((4, 4, 2), dtype=np.uint8))

@@ -5,15 +5,19 @@ per marker) lives in baseline.py for the benchmark; this one is the fast and acc
 
 - tracking: while markers are known, search only a window around each predicted marker (last
   corners moved by the last image velocity, grown by `roi_margin` marker sides) at full
-  resolution; fall back to a full-frame search in the same frame when a tracked marker is missed,
-  and rescan the full frame every `rescan_period` frames to pick up gates coming into view;
-- lost mode: the full-frame search runs on an image downscaled by `search_scale` with one tuned
-  adaptive-threshold window, then every corner is refined on the full-resolution image with
-  cornerSubPix (a downscaled search alone would cost accuracy);
-- pose: solvePnPGeneric(SOLVEPNP_IPPE_SQUARE) with the calibration's K and D; of the two planar
-  solutions the one with the lower reprojection error wins, unless they explain the corners
-  about equally well, when the one closer to an upright gate seen by a level camera wins (gates
-  stand upright; the Tello flies within a few degrees of level);
+  resolution, converting only that window to gray; fall back to a full-frame search in the
+  same frame when a tracked marker is missed, and rescan the full frame every `rescan_period`
+  frames to pick up gates coming into view;
+- lost mode: the full-frame search runs on the green channel subsampled by `search_scale`
+  (x0.5) with one tuned adaptive-threshold window; every hit is detected again in a
+  full-resolution window, and every rejected quad (a far marker whose bits are too few pixels
+  at half resolution) is re-read there, so decimation costs no recall;
+- corners: lines fitted to the marker's four outer edges at full resolution (refine.py), with
+  cornerSubPix as the fallback; this removes the ~1 % depth bias of corner-based refinement;
+- pose: solvePnPGeneric(SOLVEPNP_IPPE_SQUARE) with the calibration's K and D. Of the two planar
+  solutions the clearly better one wins; when both explain the corners within noise (a gate
+  seen head-on) they are blended by likelihood times an upright prior (gates stand upright and
+  the Tello flies within ~10 deg of level), instead of letting noise pick a tilt;
 - gate centre = marker position + R_marker @ (-offset_right, -offset_up, 0); the gate frame is
   the marker frame (x right, y up, z out of the approach face), see the conventions.
 
@@ -75,9 +79,10 @@ class DetectorConfig:
     expected_id: int = -1
     # --- speed levers (see the module docstring; the benchmark measures each) ---
     tracking: bool = True
-    roi_margin: float = 0.6             # marker sides added on each side of the predicted marker
+    roi_margin: float = 0.5             # marker sides added on each side of the predicted marker
     roi_min_px: int = 48
-    rescan_period: int = 10             # frames between full-frame searches while tracking
+    roi_search_px: float = 48.0         # markers larger than 2x this are searched on every n-th pixel (0: never)
+    rescan_period: int = 15             # frames between full-frame searches while tracking
     search_scale: float = 0.5           # lost-mode full-frame search resolution factor
     search_subsample: bool = True       # downscale by taking pixels (green channel), not by area resize
     thresh_win_min: int = 5             # adaptive threshold window(s), in pixels of the searched image
@@ -105,6 +110,8 @@ class DetectorConfig:
             raise ConfigError("selection 'expected_id' needs expected_id >= 0")
         if not 0.1 <= self.search_scale <= 1.0:
             raise ConfigError(f"search_scale must be in [0.1, 1], got {self.search_scale}")
+        if self.roi_search_px < 0:
+            raise ConfigError(f"roi_search_px must be >= 0 (0: never subsample), got {self.roi_search_px}")
         if self.roi_margin < 0.1:
             raise ConfigError(f"roi_margin must be >= 0.1 marker sides, got {self.roi_margin}")
         if self.rescan_period < 1:
@@ -416,8 +423,11 @@ class GateDetector:
         x1, y1 = int(min(w, math.ceil(hi[0] + grow) + 1)), int(min(h, math.ceil(hi[1] + grow) + 1))
         if x1 - x0 < 16 or y1 - y0 < 16:
             return None
+        # a big marker is found as well on every n-th pixel (its corners are refined at full
+        # resolution afterwards), at 1/n^2 of the cost
+        n = max(1, int(side // self.config.roi_search_px)) if self.config.roi_search_px > 0 else 1
         # the threshold window follows the marker's module size
-        module = side / self._modules
+        module = side / self._modules / n
         win = _odd(min(max(module * 1.5, 5), 41))
         detector = self._roi_detectors.get(win)
         if detector is None:     # one detector per window size: no parameter copy per call
@@ -426,8 +436,9 @@ class GateDetector:
             p.maxMarkerPerimeterRate = 4.0
             p.adaptiveThreshWinSizeMin = p.adaptiveThreshWinSizeMax = win
             detector = self._roi_detectors[win] = cv2.aruco.ArucoDetector(self._dictionary, p)
-        corners, ids, _ = detector.detectMarkers(gray.crop(x0, y0, x1, y1))
-        hits = [(i, c + (x0, y0)) for i, c in markers_from_aruco(corners, ids) if marker_id is None or i == marker_id]
+        corners, ids, _ = detector.detectMarkers(gray.crop(x0, y0, x1, y1, step=n))
+        hits = [(i, c * n + (x0, y0)) for i, c in markers_from_aruco(corners, ids)
+                if marker_id is None or i == marker_id]
         if not hits:
             return None
         centre = predicted.mean(axis=0)

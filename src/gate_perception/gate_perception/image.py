@@ -92,10 +92,11 @@ class GrayView:
         small = cv2.resize(self._image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
         return to_gray(small)
 
-    def crop(self, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
-        """Gray pixels [y0:y1, x0:x1] (clipped to the image)."""
+    def crop(self, x0: int, y0: int, x1: int, y1: int, step: int = 1) -> np.ndarray:
+        """Gray pixels [y0:y1:step, x0:x1:step] (clipped to the image)."""
         h, w = self.shape
         x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
         if self._full is not None:
-            return self._full[y0:y1, x0:x1]
-        return to_gray(self._image[y0:y1, x0:x1])
+            window = self._full[y0:y1:step, x0:x1:step]
+            return np.ascontiguousarray(window) if step > 1 else window
+        return to_gray(self._image[y0:y1:step, x0:x1:step])

@@ -69,9 +69,12 @@ class GateDetectorNode(Node):
         p("camera_file", "")
         p("tracking", True)
         p("search_scale", 0.5)
-        p("rescan_period", 10)
-        p("roi_margin", 0.6)
+        p("search_subsample", True)
+        p("rescan_period", 15)
+        p("roi_margin", 0.5)
+        p("roi_search_px", 48.0)
         p("thresh_win", 5)
+        p("edge_refine", True)
         p("upright_prior", True)
         p("stats_period_s", 10.0)
         self._throttle = _Throttle()
@@ -113,8 +116,10 @@ class GateDetectorNode(Node):
             geometry_by_id=by_id, only_known_ids=bool(by_id),
             selection=str(g("selection")), expected_id=int(g("expected_id")),
             tracking=bool(g("tracking")), search_scale=float(g("search_scale")),
+            search_subsample=bool(g("search_subsample")),
             rescan_period=int(g("rescan_period")), roi_margin=float(g("roi_margin")),
-            thresh_win_min=win, thresh_win_max=win, upright_prior=bool(g("upright_prior")))
+            roi_search_px=float(g("roi_search_px")), thresh_win_min=win, thresh_win_max=win,
+            edge_refine=bool(g("edge_refine")), upright_prior=bool(g("upright_prior")))
         cfg.validate()
         if float(g("stats_period_s")) <= 0:
             raise ConfigError("stats_period_s must be positive")
