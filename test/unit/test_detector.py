@@ -79,6 +79,20 @@ def test_gate_pose_within_tolerance(single, preset, distance_m, rel_yaw_deg):
     assert angle_deg(result.chosen.rotation, r_true) < 5.0
 
 
+def test_depth_has_no_bias(single):
+    """Corners from the edge lines: no systematic depth error (corner-based refinement read
+    these small markers ~1 % too far)."""
+    gate, renderers = single
+    errors = []
+    for preset in ("daylight", "artificial"):
+        for distance_m, rel_yaw_deg in ((1.0, -12.0), (1.4, 18.0), (1.8, -5.0), (2.1, 22.0), (2.4, 8.0)):
+            position, yaw = drone_looking_at_marker(gate, distance_m, rel_yaw_deg)
+            g = GateDetector(config_for(gate), K, D).detect(renderers[preset].render(position, yaw)).chosen
+            errors.append(g.position_m[2] - gate_pose_in_optical(gate, position, yaw)[0][2])
+    errors = np.array(errors) * 1e3
+    assert abs(errors.mean()) < 2.0 and np.abs(errors).mean() < 4.0, f"depth errors {errors.round(1)} mm"
+
+
 def test_gate_centre_offset_is_applied(single):
     gate, renderers = single
     position, yaw = drone_looking_at_marker(gate, 1.2, 10.0)
@@ -167,13 +181,14 @@ def test_frame_without_marker(single):
             assert result.gates == () and result.chosen is None
 
 
-def test_tracking_gives_the_same_pose_as_full_frame(single):
+@pytest.mark.parametrize("start_m,step_m", [(2.0, 0.06), (0.75, 0.03)], ids=["far", "near-subsampled-roi"])
+def test_tracking_gives_the_same_pose_as_full_frame(single, start_m, step_m):
     gate, renderers = single
     tracked = GateDetector(config_for(gate), K, D)
     full = GateDetector(config_for(gate, tracking=False), K, D)
     modes = []
     for i in range(12):
-        position, yaw = drone_looking_at_marker(gate, 2.0 - 0.06 * i, 8.0 - i)
+        position, yaw = drone_looking_at_marker(gate, start_m - step_m * i, 8.0 - i)
         image = renderers["daylight"].render(position, yaw)
         a, b = tracked.detect(image), full.detect(image)
         modes.append(a.mode)
