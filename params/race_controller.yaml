@@ -15,17 +15,17 @@
     drone_frame.up_gain: 0.625
     drone_frame.max_up_mps: 0.5
     drone_frame.approach_speed_mps: 0.25
-    drone_frame.d2_m: 0.8
+    drone_frame.d2_m: 0.95                # paper 0.8 m: the drone coasts ~0.12 m after the approach (0.5 s velocity response) and at < 0.67 m the corner marker leaves the view; 0.95 ends near 0.8
     drone_frame.face_lateral_gain: 0.666667
     drone_frame.face_max_lateral_mps: 0.3
     drone_frame.face_forward_gain: 0.625
-    drone_frame.face_distance_m: 0.72
+    drone_frame.face_distance_m: 0.8     # paper 0.72 m (z/16 - 45 rc): see d2_m
     drone_frame.face_max_yaw_rate_radps: 0.69808
     drone_frame.face_exit_sin: 0.1
     drone_frame.slide_lateral_gain: 0.833333
     drone_frame.slide_max_lateral_mps: 0.25
     drone_frame.slide_forward_gain: 1.0
-    drone_frame.slide_distance_m: 0.7
+    drone_frame.slide_distance_m: 0.8    # paper 0.70 m: see d2_m
     drone_frame.slide_up_gain: 1.0
     drone_frame.slide_back_sin: 0.2
     drone_frame.slide_tolerance_lateral_m: 0.08
@@ -37,10 +37,12 @@
     drone_frame.through_up_gain: 0.0
     drone_frame.through_correct_within_m: 1.0
     drone_frame.through_yaw_gain: 0.0
-    drone_frame.t5_s: 4.0        # paper text 5 s (code 2 s): at 0.3 m/s, 5 s ends 0.8 m past the gate, where the next gate of three_gates is outside the 56 deg view; 4 s clears the gate by 0.5 m
+    drone_frame.t5_s: 4.5                # paper text 5 s (code 2 s): from 0.8 m at 0.3 m/s the gate is passed after ~3.2 s; 5 s ends 0.9 m past it, where the next gate of three_gates/slalom is outside the 56 deg view; 4.5 s clears the gate by ~0.4 m
     drone_frame.hold_timeout_s: 0.5
     drone_frame.lost_behaviour: hover
     drone_frame.search_yaw_rate_radps: 0.35
+    drone_frame.backoff_within_m: 0.8
+    drone_frame.backoff_speed_mps: 0.1
     gate_frame.d1_m: 0.9
     gate_frame.delta2_m: 0.15
     gate_frame.pivot_tolerance_m: 0.2
@@ -61,3 +63,5 @@
     gate_frame.hold_timeout_s: 0.5
     gate_frame.lost_behaviour: hover
     gate_frame.search_yaw_rate_radps: 0.35
+    gate_frame.backoff_within_m: 0.8
+    gate_frame.backoff_speed_mps: 0.1

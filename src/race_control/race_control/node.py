@@ -37,6 +37,9 @@ NODE_PARAMS: dict[str, Any] = {
     "camera_pitch_rad": 0.0,
     "camera_offset_m": 0.035,
     "switch_hover_s": 0.5,
+    # per gate, +1 (left) or -1 (right): where a search turn looks first for a gate not yet seen
+    # (the runner derives it from the track); [0] = no prior, turn left
+    "search_directions": [0],
 }
 READ_ONLY = ("rate_hz", "camera_pitch_rad", "camera_offset_m")
 
@@ -66,6 +69,10 @@ def _check_node_params(values: dict[str, Any]) -> None:
         v = values[name]
         if not (isinstance(v, (int, float)) and math.isfinite(v)):
             raise ConfigError(f"{name} must be a finite number, got {v!r}")
+    dirs = values["search_directions"]
+    if not isinstance(dirs, (list, tuple)) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in dirs):
+        raise ConfigError(f"search_directions must be a list of numbers (+1 left, -1 right), got {dirs!r}")
     if values["switch_hover_s"] < 0:
         raise ConfigError(f"switch_hover_s must be >= 0, got {values['switch_hover_s']!r}")
     for name in STRATEGIES:
@@ -83,7 +90,7 @@ class RaceController(Node):
                 read_only=False, dynamic_typing=isinstance(default, float)))
         self._values = {name: self.get_parameter(name).value for name in {**NODE_PARAMS, **default_parameters()}}
         _check_node_params(self._values)          # raises ConfigError: main() exits non-zero
-        self._strategy = make_strategy(self._values["strategy"], self._values, int(self._values["gates_total"]))
+        self._strategy = self._make(self._values)
         self._running = False
         self._hover_until_s = -math.inf
         self._published_phase = ""
@@ -105,6 +112,12 @@ class RaceController(Node):
         self._publish_phase(force=True)
         self.get_logger().info(f"strategy {self._strategy.name}, {self._values['rate_hz']} Hz, "
                                f"gates_total {self._values['gates_total']}; waiting for start")
+
+    @staticmethod
+    def _make(values: dict):
+        strategy = make_strategy(values["strategy"], values, int(values["gates_total"]))
+        strategy.search_directions = tuple(float(v) for v in values["search_directions"])
+        return strategy
 
     # --- time ---------------------------------------------------------------------------------
     def _now_s(self) -> float:
@@ -188,7 +201,7 @@ class RaceController(Node):
     def _apply_switch(self, now_s: float) -> None:
         name, self._pending_switch = self._pending_switch, None
         passed = self._strategy.gates_passed
-        self._strategy = make_strategy(name, self._values, int(self._values["gates_total"]))
+        self._strategy = self._make(self._values)
         self._strategy.gates_passed = passed
         if self._running:
             self._hover_until_s = now_s + float(self._values["switch_hover_s"])
@@ -227,6 +240,7 @@ class RaceController(Node):
             self._strategy.config = config
             self._strategy.lost = config.lost
             self._strategy.gates_total = int(values["gates_total"])
+            self._strategy.search_directions = tuple(float(v) for v in values["search_directions"])
         return SetParametersResult(successful=True)
 
 

@@ -44,7 +44,7 @@ class OfflineResult:
 
 def fly_offline(track_file: str, strategy: str, params: Mapping[str, Any] | None = None, *,
                 lighting: str = "daylight", seed: int = 1, timeout_s: float = 90.0,
-                rate_hz: float = 30.0, render: bool = True) -> OfflineResult:
+                rate_hz: float = 30.0, render: bool = True, gate_order: bool = True) -> OfflineResult:
     from gate_perception.detector import DetectorConfig, GateDetector
     from gate_perception.track_geometry import geometry_from_track
     from tello_driver.calibration import load_calibration
@@ -63,9 +63,15 @@ def fly_offline(track_file: str, strategy: str, params: Mapping[str, Any] | None
     calib = load_calibration(default_camera_file())
     world = SimWorld(track, calib, SimConfig(lighting=lighting, seed=seed, render=render))
     dictionary, by_id = geometry_from_track(str(track_path))
-    detector = GateDetector(DetectorConfig(dictionary=dictionary, geometry_by_id=by_id, only_known_ids=True),
+    from .runner import expected_ids, search_directions
+    ids = expected_ids(track) if gate_order else None
+    detector = GateDetector(DetectorConfig(dictionary=dictionary, geometry_by_id=by_id, only_known_ids=True,
+                                           selection="expected_id" if ids else "nearest",
+                                           expected_id=ids[0] if ids else -1),
                             calib.camera_matrix, calib.distortion)
     s = make_strategy(strategy, values, gates_total=len(track.gates))
+    s.search_directions = tuple(search_directions(track))
+    told = 0
     out = OfflineResult(gates_total=len(track.gates))
     wall0 = time.monotonic()
     world.takeoff()
@@ -86,6 +92,9 @@ def fly_offline(track_file: str, strategy: str, params: Mapping[str, Any] | None
                 gate = observation_from_optical(frame.stamp_s, np.asarray(result.chosen.position_m),
                                                 quaternion_to_matrix(*q))
         cmd = s.step(gate, world.t)
+        if ids and s.gates_passed != told and s.gates_passed < len(ids):
+            told = s.gates_passed
+            detector.set_selection("expected_id", ids[told])
         world.set_rc(twist_to_rc(cmd.forward_mps, cmd.left_mps, cmd.up_mps, cmd.yaw_rate_radps))
         world.step(dt)
         p = world.state.position

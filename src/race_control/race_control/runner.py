@@ -78,6 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--startup-timeout", type=float, default=90.0,
                        help="wall seconds to wait for the first image and the services")
         p.add_argument("--quiet", action="store_true", help="no progress lines")
+        p.add_argument("--no-gate-order", dest="gate_order", action="store_false",
+                       help="let the detector report the nearest gate even when every gate has its own marker id "
+                            "(default: it is told the id of the next gate, counted by the strategy)")
 
     s = sub.add_parser("sim", help="fly in the simulator (tello_sim)")
     common(s, 90.0)
@@ -346,13 +349,39 @@ class Interrupted(Exception):
     pass
 
 
+def search_directions(track) -> list[int]:
+    """Per gate, the side (+1 left, -1 right) it lies on as seen from where the drone comes from
+    (the start for gate 0, the previous gate's exit after that): where a search turn looks first."""
+    import math as m
+    out = []
+    for i, gate in enumerate(track.gates):
+        ref_pos, ref_yaw = ((track.start_position, track.start_yaw_rad) if i == 0
+                            else (track.gates[i - 1].position, track.gates[i - 1].yaw_rad))
+        d = gate.position - ref_pos
+        lateral = -m.sin(ref_yaw) * d[0] + m.cos(ref_yaw) * d[1]
+        out.append(1 if lateral >= 0.0 else -1)
+    return out
+
+
+def expected_ids(track) -> list[int] | None:
+    """Marker ids in flight order when every gate has its own id (then the detector can be told
+    which gate is next); None when ids repeat (the paper's single id: nearest gate wins)."""
+    ids = [g.marker_id for g in track.gates]
+    return ids if len(set(ids)) == len(ids) else None
+
+
 def _start_graph(args, track_path: Path, track, env: dict, log_dir: Path) -> list:
     from .processes import start_node
     ns = args.namespace
     procs = []
     sim = args.mode == "sim"
-    det_params = {"track": str(track_path), **dict(args.detector_param)}
-    ctl_params = {"strategy": args.strategy, "gates_total": len(track.gates), **dict(args.controller_param)}
+    det_params = {"track": str(track_path)}
+    ids = expected_ids(track) if args.gate_order else None
+    if ids:
+        det_params.update(selection="expected_id", expected_id=ids[0])
+    det_params.update(dict(args.detector_param))
+    ctl_params = {"strategy": args.strategy, "gates_total": len(track.gates),
+                  "search_directions": search_directions(track), **dict(args.controller_param)}
     if sim:
         det_params["use_sim_time"] = True
         ctl_params["use_sim_time"] = True
@@ -452,6 +481,8 @@ def run(args) -> int:
         t_start = monitor.now_s()
         monitor.say(f"start: {msg}")
         switches = sorted(args.switch_strategy_at)
+        ids = expected_ids(track) if args.gate_order else None
+        told = 0
         wall_limit = args.timeout / (args.realtime_factor if sim else 1.0) * 3.0 + 60.0
         wall_start = time.monotonic()
         while True:
@@ -462,6 +493,10 @@ def run(args) -> int:
                 at, name = switches.pop(0)
                 ok, reason = monitor.set_parameter("race_controller", "strategy", name)
                 monitor.say(f"switch strategy to {name}: {'ok' if ok else 'rejected: ' + reason}")
+            if ids and monitor.controller_gates != told and monitor.controller_gates < len(ids):
+                told = monitor.controller_gates
+                ok, reason = monitor.set_parameter("gate_detector", "expected_id", ids[told], timeout_s=2.0)
+                monitor.say(f"detector: next gate {told} (id {ids[told]})" + ("" if ok else f" failed: {reason}"))
             with monitor.lock:
                 kinds = {e.get("type") for e in monitor.events}
                 phase = monitor.phases[-1][1] if monitor.phases else ""

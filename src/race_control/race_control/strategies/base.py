@@ -125,22 +125,38 @@ class LostConfig:
     hold_timeout_s: float = 0.5      # keep acting on the last gate pose this long (the paper reuses the last pose)
     lost_behaviour: str = "hover"    # hover | search
     search_yaw_rate_radps: float = 0.35   # slow turn toward where the gate was last seen (~20 deg/s)
+    # lost while this close: the marker (in a corner of the gate) left the view because the drone is
+    # too near; hovering there would wait forever, so back off slowly until it is seen again
+    backoff_within_m: float = 0.8
+    backoff_speed_mps: float = 0.1
 
     def validate(self) -> None:
         if not (math.isfinite(self.hold_timeout_s) and self.hold_timeout_s >= 0.0):
             raise ValueError(f"hold_timeout_s must be >= 0, got {self.hold_timeout_s!r}")
         if self.lost_behaviour not in ("hover", "search"):
             raise ValueError(f"lost_behaviour must be 'hover' or 'search', got {self.lost_behaviour!r}")
+        for name in ("backoff_within_m", "backoff_speed_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.0 <= value <= (5.0 if name == "backoff_within_m" else MAX_SPEED_MPS)):
+                raise ValueError(f"{name} must be in [0, {5.0 if name == 'backoff_within_m' else MAX_SPEED_MPS}], "
+                                 f"got {value!r}")
         if not (math.isfinite(self.search_yaw_rate_radps)
                 and 0.0 <= self.search_yaw_rate_radps <= MAX_YAW_RATE_RADPS):
             raise ValueError(f"search_yaw_rate_radps must be in [0, {MAX_YAW_RATE_RADPS:.3f}], "
                              f"got {self.search_yaw_rate_radps!r}")
 
 
-def lost_command(cfg: LostConfig, last: GateObservation | None) -> VelocityCommand:
-    """The safe behaviour once the held pose has expired."""
+def lost_command(cfg: LostConfig, last: GateObservation | None, prior_direction: float = 1.0) -> VelocityCommand:
+    """The safe behaviour once the held pose has expired. A search turns toward where the gate
+    was last seen, or (no sighting of this gate yet) toward `prior_direction` (+1 left, -1 right:
+    where the track says the next gate lies)."""
+    if last is not None and last.distance_m < cfg.backoff_within_m:
+        return VelocityCommand(forward_mps=-cfg.backoff_speed_mps)
     if cfg.lost_behaviour == "search":
-        direction = 1.0 if last is None or last.bearing_rad >= 0.0 else -1.0
+        if last is None:
+            direction = 1.0 if prior_direction >= 0.0 else -1.0
+        else:
+            direction = 1.0 if last.bearing_rad >= 0.0 else -1.0
         return VelocityCommand(yaw_rate_radps=direction * cfg.search_yaw_rate_radps)
     return HOVER
 
@@ -222,6 +238,8 @@ class PhasedStrategy:
         self.phase_since_s = 0.0
         self.last_gate: GateObservation | None = None
         self._started = False
+        #: per gate, the side (+1 left, -1 right) a search turns to before that gate was ever seen
+        self.search_directions: tuple[float, ...] = ()
         #: every phase change as (now_s, phase), also those within one step; the node drains it
         self.transitions: list[tuple[float, str]] = []
 
@@ -280,4 +298,6 @@ class PhasedStrategy:
         raise NotImplementedError
 
     def _lost(self) -> VelocityCommand:
-        return lost_command(self.lost, self.last_gate)
+        dirs = self.search_directions
+        prior = dirs[self.gates_passed] if self.gates_passed < len(dirs) else 1.0
+        return lost_command(self.lost, self.last_gate, prior)

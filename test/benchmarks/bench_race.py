@@ -1,0 +1,175 @@
+"""Race benchmark: `tello-race sim` (real nodes, real DDS) over strategies x lighting x seeds x tracks.
+
+    .venv/bin/python test/benchmarks/bench_race.py            # full: 2 x 2 x 10 seeds x 3 tracks
+    .venv/bin/python test/benchmarks/bench_race.py --quick    # 2 seeds on three_gates
+    ... --tracks three_gates,slalom --seeds 3 --realtime-factor 1.0 --timeout 120
+
+Races run one after another (2 cores), each on its own ROS domain. Per race: gates passed,
+collisions, crash, lap time, image-stamp -> cmd_vel latency (p50/p99, sim time, from the
+controller's control_latency_ms). Prints a table with the paper's lap times beside ours
+(strategy 1: 26.5 s, strategy 2: 14.4 s) and checks the goals: >= 95 % of gates passed in
+daylight by both strategies, latency p50 <= 15 ms. Writes out/bench/race.json after every race
+(so a partial run still leaves its numbers).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "test"))
+
+PAPER_LAP_S = {"drone_frame": 26.5, "gate_frame": 14.4}
+PAPER_PASS_PCT = {("drone_frame", "daylight"): 92, ("drone_frame", "artificial"): 100,
+                  ("gate_frame", "daylight"): 100, ("gate_frame", "artificial"): 79}
+GOAL_PASS_PCT = 95.0
+GOAL_LATENCY_P50_MS = 15.0
+
+
+def run_one(strategy: str, track: str, lighting: str, seed: int, out: Path, rtf: float, timeout_s: float) -> dict:
+    from domains import DomainLease
+    from race_control.processes import ros_env
+    lease = DomainLease()
+    try:
+        env = ros_env(lease.domain_id)
+        argv = [sys.executable, "-m", "race_control.runner", "sim", "--strategy", strategy,
+                "--track", str(REPO / "params" / "tracks" / f"{track}.yaml"), "--lighting", lighting,
+                "--seed", str(seed), "--realtime-factor", str(rtf), "--timeout", str(timeout_s),
+                "--no-video", "--quiet", "--out", str(out)]
+        t0 = time.monotonic()
+        proc = subprocess.run(argv, env=env, cwd=REPO, capture_output=True, text=True,
+                              timeout=timeout_s / min(rtf, 1.0) * 3 + 180)
+        wall = time.monotonic() - t0
+    finally:
+        lease.release()
+    try:
+        report = json.loads((out / "report.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        report = {"result": "error", "gates_total": 0, "gates_passed": 0, "collisions": 0, "lap_time_s": None,
+                  "latency_ms": {"p50": None, "p99": None}, "perception": {"frames": 0, "detect_ms_p50": None}}
+    summary = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else ""
+    achieved = None
+    if "(x" in summary:
+        try:
+            achieved = float(summary.split("(x")[1].split(")")[0])
+        except ValueError:
+            pass
+    return {"strategy": strategy, "track": track, "lighting": lighting, "seed": seed, "exit_code": proc.returncode,
+            "result": report["result"], "gates_total": report["gates_total"], "gates_passed": report["gates_passed"],
+            "collisions": report["collisions"], "lap_time_s": report["lap_time_s"],
+            "latency_p50_ms": report["latency_ms"]["p50"], "latency_p99_ms": report["latency_ms"]["p99"],
+            "detect_ms_p50": report["perception"]["detect_ms_p50"], "frames": report["perception"]["frames"],
+            "wall_s": round(wall, 1), "achieved_rtf": achieved}
+
+
+def _med(values):
+    values = [v for v in values if v is not None]
+    return round(statistics.median(values), 2) if values else None
+
+
+def summarise(races: list[dict]) -> list[dict]:
+    rows = []
+    keys = sorted({(r["strategy"], r["lighting"], r["track"]) for r in races})
+    for strategy, lighting, track in keys + sorted({(r["strategy"], r["lighting"], "ALL") for r in races}):
+        sel = [r for r in races if r["strategy"] == strategy and r["lighting"] == lighting
+               and (track == "ALL" or r["track"] == track)]
+        total = sum(r["gates_total"] for r in sel)
+        passed = sum(r["gates_passed"] for r in sel)
+        laps = [r["lap_time_s"] for r in sel if r["lap_time_s"] is not None]
+        rows.append({
+            "strategy": strategy, "lighting": lighting, "track": track, "races": len(sel),
+            "finished": sum(1 for r in sel if r["result"] == "finished"),
+            "crashed": sum(1 for r in sel if r["result"] == "crashed"),
+            "gates_passed_pct": round(100.0 * passed / total, 1) if total else None,
+            "collisions": sum(r["collisions"] for r in sel),
+            "collisions_per_gate_pct": round(100.0 * sum(r["collisions"] for r in sel) / total, 1) if total else None,
+            "lap_time_s_median": _med(laps), "lap_time_s_min": min(laps) if laps else None,
+            "lap_time_s_max": max(laps) if laps else None,
+            "paper_lap_time_s": PAPER_LAP_S[strategy] if track in ("three_gates", "ALL") else None,
+            "paper_gates_passed_pct": PAPER_PASS_PCT.get((strategy, lighting)),
+            "latency_p50_ms": _med([r["latency_p50_ms"] for r in sel]),
+            "latency_p99_ms": _med([r["latency_p99_ms"] for r in sel]),
+            "detect_ms_p50": _med([r["detect_ms_p50"] for r in sel]),
+            "achieved_rtf": _med([r["achieved_rtf"] for r in sel]),
+        })
+    return rows
+
+
+def print_table(rows: list[dict]) -> None:
+    head = (f"{'strategy':<12}{'lighting':<11}{'track':<12}{'races':>6}{'fin':>5}{'crash':>6}{'gates%':>8}"
+            f"{'paper%':>7}{'coll':>6}{'lap med':>9}{'paper':>7}{'lat p50':>9}{'lat p99':>9}{'det p50':>9}{'rtf':>6}")
+    print(head)
+    print("-" * len(head))
+    fmt = lambda v, w, p=1: f"{v:>{w}.{p}f}" if isinstance(v, (int, float)) else f"{'-':>{w}}"  # noqa: E731
+    for r in rows:
+        print(f"{r['strategy']:<12}{r['lighting']:<11}{r['track']:<12}{r['races']:>6}{r['finished']:>5}{r['crashed']:>6}"
+              f"{fmt(r['gates_passed_pct'], 8)}{fmt(r['paper_gates_passed_pct'], 7, 0)}{r['collisions']:>6}"
+              f"{fmt(r['lap_time_s_median'], 9)}{fmt(r['paper_lap_time_s'], 7)}{fmt(r['latency_p50_ms'], 9)}"
+              f"{fmt(r['latency_p99_ms'], 9)}{fmt(r['detect_ms_p50'], 9, 2)}{fmt(r['achieved_rtf'], 6, 2)}")
+
+
+def goals(rows: list[dict]) -> dict:
+    day = [r for r in rows if r["track"] == "ALL" and r["lighting"] == "daylight"]
+    all_rows = [r for r in rows if r["track"] == "ALL"]
+    lat = [r["latency_p50_ms"] for r in all_rows if r["latency_p50_ms"] is not None]
+    return {
+        "daylight_gates_passed_pct": {r["strategy"]: r["gates_passed_pct"] for r in day},
+        "daylight_goal_met": bool(day) and all((r["gates_passed_pct"] or 0) >= GOAL_PASS_PCT for r in day),
+        "latency_p50_ms_median": _med(lat),
+        "latency_goal_met": bool(lat) and max(lat) <= GOAL_LATENCY_P50_MS,
+    }
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="2 seeds on three_gates")
+    p.add_argument("--tracks", default="three_gates,slalom,yawed")
+    p.add_argument("--strategies", default="drone_frame,gate_frame")
+    p.add_argument("--lightings", default="daylight,artificial")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--first-seed", type=int, default=1)
+    p.add_argument("--realtime-factor", type=float, default=1.0)
+    p.add_argument("--timeout", type=float, default=120.0, help="sim seconds per race")
+    p.add_argument("--out", default=str(REPO / "out" / "bench"))
+    a = p.parse_args(argv)
+    tracks = ["three_gates"] if a.quick else a.tracks.split(",")
+    seeds = list(range(a.first_seed, a.first_seed + (2 if a.quick else a.seeds)))
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    name = "race_quick.json" if a.quick else "race.json"
+    races: list[dict] = []
+    plan = [(s, t, light, seed) for t in tracks for seed in seeds for light in a.lightings.split(",")
+            for s in a.strategies.split(",")]
+    t0 = time.monotonic()
+    for i, (strategy, track, lighting, seed) in enumerate(plan, 1):
+        race_out = out / "races" / f"{track}-{strategy}-{lighting}-{seed}"
+        r = run_one(strategy, track, lighting, seed, race_out, a.realtime_factor, a.timeout)
+        races.append(r)
+        print(f"[{i}/{len(plan)} {time.monotonic() - t0:6.0f} s] {track} {strategy} {lighting} seed {seed}: "
+              f"{r['result']} {r['gates_passed']}/{r['gates_total']} coll {r['collisions']} lap {r['lap_time_s']} "
+              f"lat p50 {r['latency_p50_ms']} p99 {r['latency_p99_ms']} rtf {r['achieved_rtf']}", flush=True)
+        rows = summarise(races)
+        doc = {"config": {"tracks": tracks, "seeds": seeds, "realtime_factor": a.realtime_factor,
+                          "timeout_s": a.timeout, "planned": len(plan), "done": len(races),
+                          "cpu_count": os.cpu_count()},
+               "summary": rows, "goals": goals(rows), "races": races}
+        (out / name).write_text(json.dumps(doc, indent=2) + "\n")
+    rows = summarise(races)
+    print()
+    print_table(rows)
+    g = goals(rows)
+    print(f"\ngoals: >= {GOAL_PASS_PCT:.0f} % gates in daylight: {g['daylight_gates_passed_pct']} -> "
+          f"{'met' if g['daylight_goal_met'] else 'NOT met'}; latency p50 <= {GOAL_LATENCY_P50_MS:.0f} ms: "
+          f"median {g['latency_p50_ms_median']} ms -> {'met' if g['latency_goal_met'] else 'NOT met'}")
+    print(f"wrote {out / name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
