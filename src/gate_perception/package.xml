@@ -15,6 +15,8 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>tello_driver</exec_depend>
+  <!-- tello_sim.track: the track-file loader behind the optional `track` parameter -->
+  <exec_depend>tello_sim</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
