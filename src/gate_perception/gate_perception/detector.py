@@ -81,8 +81,8 @@ class DetectorConfig:
     tracking: bool = True
     roi_margin: float = 0.5             # marker sides added on each side of the predicted marker
     roi_min_px: int = 48
-    roi_search_px: float = 48.0         # markers larger than 2x this are searched on every n-th pixel (0: never)
-    rescan_period: int = 15             # frames between full-frame searches while tracking
+    roi_search_px: float = 32.0         # markers larger than 2x this are searched on every n-th pixel (0: never)
+    rescan_period: int = 30             # frames between full-frame searches while tracking
     search_scale: float = 0.5           # lost-mode full-frame search resolution factor
     search_subsample: bool = True       # downscale by taking pixels (green channel), not by area resize
     thresh_win_min: int = 5             # adaptive threshold window(s), in pixels of the searched image

@@ -19,14 +19,16 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-STEP_PX = 0.25        # sampling step across the edge
+STEP_PX = 0.25        # finest sampling step across the edge
+MAX_OFFSETS = 24      # samples across an edge at most
+MAX_SAMPLES = 40      # samples along a side at most
 
 
-@lru_cache(maxsize=256)
-def _grid(n_samples: int, n_offsets: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+@lru_cache(maxsize=1024)
+def _grid(n_samples: int, n_offsets: int, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ts = np.linspace(0.15, 0.85, n_samples)
-    offsets = (np.arange(n_offsets) - (n_offsets - 1) / 2.0) * STEP_PX
-    mids = offsets[:-1] + STEP_PX / 2
+    offsets = (np.arange(n_offsets) - (n_offsets - 1) / 2.0) * step
+    mids = offsets[:-1] + step / 2
     return ts, offsets, mids
 
 
@@ -62,9 +64,11 @@ def refine_corners_by_edges(gray: np.ndarray, origin: np.ndarray, corners: np.nd
     if float(((corners + nxt) / 2 - corners.mean(axis=0)).ravel() @ normals.ravel()) < 0:
         normals = -normals
 
-    n_s = int(min(60, max(6, lengths.min() / 1.5)))
+    # enough samples for a sub-pixel line, few enough to stay cheap on big markers
+    n_s = int(min(MAX_SAMPLES, max(6, lengths.min() / 1.5)))
     reach = min(6.0, max(1.5, 0.5 * module))
-    ts, offsets, mids = _grid(n_s, int(2 * reach / STEP_PX) + 1)
+    step = max(STEP_PX, 2 * reach / MAX_OFFSETS)
+    ts, offsets, mids = _grid(n_s, int(round(2 * reach / step)) + 1, step)
     base = corners[:, None, :] + ts[None, :, None] * side[:, None, :]                       # (4, S, 2)
     pts = (base[:, :, None, :] + offsets[None, None, :, None] * normals[:, None, None, :]).astype(np.float32)
     prof = cv2.remap(gray.astype(np.float32), pts[..., 0].reshape(1, -1), pts[..., 1].reshape(1, -1),
@@ -79,14 +83,7 @@ def refine_corners_by_edges(gray: np.ndarray, origin: np.ndarray, corners: np.nd
     edge = base + off[..., None] * normals[:, None, :] + origin                              # (4, S, 2)
     # straight in undistorted (normalised) coordinates: lens distortion bends long edges
     und = cv2.undistortPoints(edge.reshape(-1, 1, 2), camera_matrix, distortion).reshape(4, n_s, 2)
-    w = good.astype(np.float64)
-    lines = _fit_lines(und, w)
-    # one pass dropping points beyond 3 sigma of their line (a speck of noise, a bar's edge)
-    resid = np.abs((und * lines[None, :, :2].transpose(1, 0, 2)).sum(axis=2) - lines[:, 2:3])
-    sigma = np.sqrt((resid * resid * w).sum(axis=1, keepdims=True) / w.sum(axis=1, keepdims=True))
-    w2 = w * (resid <= 3.0 * sigma + 1e-12)
-    if w2.sum(axis=1).min() >= 4 and (w2 != w).any():
-        lines = _fit_lines(und, w2)
+    lines = _fit_lines(und, good.astype(np.float64))
     # corner i is where side i-1 (corner i-1 -> i) meets side i (corner i -> i+1)
     prev = lines[[3, 0, 1, 2]]
     a1, b1, c1 = prev[:, 0], prev[:, 1], prev[:, 2]
