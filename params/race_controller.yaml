@@ -39,9 +39,9 @@
     drone_frame.through_yaw_gain: 0.0
     drone_frame.t5_s: 4.5                # paper text 5 s (code 2 s): from 0.8 m at 0.3 m/s the gate is passed after ~3.2 s; 5 s ends 0.9 m past it, where the next gate of three_gates/slalom is outside the 56 deg view; 4.5 s clears the gate by ~0.4 m
     drone_frame.hold_timeout_s: 0.5
-    drone_frame.lost_behaviour: hover
+    drone_frame.lost_behaviour: search   # hover deadlocks when the next gate is out of view after a pass (slalom, yawed); a slow turn to the side the track gives finds it
     drone_frame.search_yaw_rate_radps: 0.35
-    drone_frame.backoff_within_m: 0.8
+    drone_frame.backoff_within_m: 1.0
     drone_frame.backoff_speed_mps: 0.1
     gate_frame.d1_m: 0.9
     gate_frame.delta2_m: 0.15
@@ -61,7 +61,7 @@
     gate_frame.through_speed_mps: 0.3
     gate_frame.gate_jump_m: 0.5
     gate_frame.hold_timeout_s: 0.5
-    gate_frame.lost_behaviour: hover
+    gate_frame.lost_behaviour: search    # see drone_frame.lost_behaviour
     gate_frame.search_yaw_rate_radps: 0.35
-    gate_frame.backoff_within_m: 0.8
+    gate_frame.backoff_within_m: 1.0
     gate_frame.backoff_speed_mps: 0.1

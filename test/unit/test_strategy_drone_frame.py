@@ -136,3 +136,20 @@ def test_invalid_config_is_rejected():
         DroneFrameConfig(alpha1_rad=2.0).validate()
     with pytest.raises(ValueError, match="t5_s"):
         DroneFrameStrategy(DroneFrameConfig(t5_s=0.0))
+
+
+def test_lost_while_near_backs_off_instead_of_hovering_forever():
+    s = strategy(lost=LostConfig(hold_timeout_s=0.3, backoff_within_m=0.9, backoff_speed_mps=0.1))
+    s.step(obs(2.0, t=0.0), 0.0)
+    s.step(obs(0.75, yaw=0.4, t=0.1), 0.1)              # face_gate, close: the corner marker may leave the view
+    assert s.phase == "face_gate"
+    cmd = s.step(None, 0.6)
+    assert cmd.forward_mps == pytest.approx(-0.1) and cmd.left_mps == 0.0 and cmd.yaw_rate_radps == 0.0
+
+
+def test_search_before_a_gate_was_seen_turns_to_the_side_the_track_gives():
+    s = strategy(lost=LostConfig(lost_behaviour="search", search_yaw_rate_radps=0.3))
+    s.search_directions = (-1.0, 1.0)
+    assert s.step(None, 0.0).yaw_rate_radps == pytest.approx(-0.3)     # gate 0 lies to the right
+    s.gates_passed = 1
+    assert s.step(None, 0.1).yaw_rate_radps == pytest.approx(0.3)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from typing import Any
 
 import rclpy
@@ -97,6 +98,8 @@ class RaceController(Node):
         self._gates_reported = -1
         self._rejected_nan = 0
         self._pending_switch: str | None = None
+        self._own_ms: list[float] = []
+        self._own_logged = time.monotonic()
 
         latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -147,6 +150,7 @@ class RaceController(Node):
         self._publish(self._command(None, self._now_s()))
 
     def _on_gate_pose(self, msg: PoseStamped) -> None:
+        wall0 = time.perf_counter()
         p, q = msg.pose.position, msg.pose.orientation
         stamp_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         try:
@@ -163,6 +167,14 @@ class RaceController(Node):
         self._publish(cmd)
         if self._running:
             self._latency_pub.publish(Float64(data=(now - stamp_s) * 1000.0))
+            # the controller's own share of that latency (wall clock, callback to publish)
+            self._own_ms.append((time.perf_counter() - wall0) * 1000.0)
+            if time.monotonic() - self._own_logged > 10.0 and self._own_ms:
+                self._own_logged = time.monotonic()
+                own = sorted(self._own_ms)
+                self.get_logger().info(f"gate_pose -> cmd_vel in this node: p50 {own[len(own) // 2]:.2f} ms, "
+                                       f"max {own[-1]:.2f} ms over {len(own)} poses")
+                self._own_ms.clear()
 
     def _publish_phase(self, force: bool = False) -> None:
         if self._hover_until_s > -math.inf and self._running:
