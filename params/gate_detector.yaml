@@ -14,9 +14,9 @@
     tracking: true                   # search windows around the predicted markers, full frame when lost
     search_scale: 0.5                # lost-mode full-frame search resolution; hits re-detected at full size
     search_subsample: true           # ... by taking every other green pixel instead of an area resize
-    rescan_period: 15                # frames between full-frame searches while tracking (finds new gates)
+    rescan_period: 30                # frames between full-frame searches while tracking (finds new gates)
     roi_margin: 0.5                  # tracking window: marker sides added on each side of the prediction
-    roi_search_px: 48.0              # tracked markers > 2x this are searched on every n-th pixel (0: never)
+    roi_search_px: 32.0              # tracked markers > 2x this are searched on every n-th pixel (0: never)
     thresh_win: 5                    # adaptive threshold window (px of the searched image)
     edge_refine: true                # corners from lines fitted to the marker's outer edges
     upright_prior: true              # head-on IPPE ambiguity: weigh the solutions by gate uprightness

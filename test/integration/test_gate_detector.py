@@ -156,12 +156,15 @@ def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(ros_env,
     assert log.count("unsupported encoding") == 1, "warnings are not throttled"
 
 
-def test_invalid_parameters_are_rejected_at_start(ros_env, params_dir, tmp_path):
+def test_invalid_parameters_are_rejected_at_start(ros_env, tmp_path):
     for bad, why in (({"selection": "closest"}, "selection 'closest'"),
                      ({"dictionary": "DICT_NOPE"}, "DICT_NOPE"),
-                     ({"track": "no_such_track.yaml"}, "track")):
-        proc = start_node("gate_detector", ros_env, namespace=NS, params_files=[params_dir / "gate_detector.yaml"],
-                          params=bad, log_dir=tmp_path, name=f"gate_detector_{list(bad)[0]}")
+                     ({"track": "no_such_track.yaml"}, "track"),
+                     ({"search_scale": "big"}, "search_scale must be a float"),
+                     ({"search_scale": 3.0}, "search_scale must be in [0.1, 1]")):
+        # no params file: rcl drops a `-p` override whose type differs from the file's value
+        proc = start_node("gate_detector", ros_env, namespace=NS, params=bad, log_dir=tmp_path,
+                          name=f"gate_detector_bad{len(list(tmp_path.iterdir()))}")
         try:
             proc.popen.wait(30.0)
         finally:

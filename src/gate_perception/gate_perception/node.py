@@ -16,7 +16,7 @@ from collections import deque
 import numpy as np
 import rclpy
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
@@ -59,7 +59,10 @@ def _pose(gate: GateDetection) -> Pose:
 class GateDetectorNode(Node):
     def __init__(self) -> None:
         super().__init__("gate_detector")
-        p = self.declare_parameter
+        # dynamic typing: `-p search_scale:=1` (an int) is as good as 1.0; every value is
+        # checked below with a message naming the parameter
+        loose = ParameterDescriptor(dynamic_typing=True)
+        p = lambda name, value: self.declare_parameter(name, value, loose)  # noqa: E731
         p("dictionary", "DICT_4X4_50")
         p("marker_size_m", 0.08)
         p("marker_offset_m", [0.19, -0.19])
@@ -70,9 +73,9 @@ class GateDetectorNode(Node):
         p("tracking", True)
         p("search_scale", 0.5)
         p("search_subsample", True)
-        p("rescan_period", 15)
+        p("rescan_period", 30)
         p("roi_margin", 0.5)
-        p("roi_search_px", 48.0)
+        p("roi_search_px", 32.0)
         p("thresh_win", 5)
         p("edge_refine", True)
         p("upright_prior", True)
@@ -102,26 +105,35 @@ class GateDetectorNode(Node):
 
     # --- parameters ----------------------------------------------------------------------------
     def _config_from_parameters(self) -> DetectorConfig:
-        g = lambda name: self.get_parameter(name).value  # noqa: E731
-        offset = list(g("marker_offset_m"))
-        if len(offset) != 2:
-            raise ConfigError(f"marker_offset_m must be [right, up] in m, got {offset}")
-        dictionary, by_id = g("dictionary"), {}
-        if g("track"):
-            dictionary, by_id = geometry_from_track(g("track"))
-        win = int(g("thresh_win"))
+        def g(name: str, kind):
+            value = self.get_parameter(name).value
+            ok = {bool: isinstance(value, bool),
+                  int: isinstance(value, int) and not isinstance(value, bool),
+                  float: isinstance(value, (int, float)) and not isinstance(value, bool),
+                  str: isinstance(value, str)}[kind]
+            if not ok:
+                raise ConfigError(f"{name} must be a {kind.__name__}, got {value!r}")
+            return kind(value)
+        offset = self.get_parameter("marker_offset_m").value
+        if not isinstance(offset, (list, tuple)) or len(offset) != 2 or \
+                not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in offset):
+            raise ConfigError(f"marker_offset_m must be [right, up] in m, got {offset!r}")
+        dictionary, by_id = g("dictionary", str), {}
+        if g("track", str):
+            dictionary, by_id = geometry_from_track(g("track", str))
+        win = g("thresh_win", int)
         cfg = DetectorConfig(
             dictionary=dictionary,
-            geometry=GateGeometry(float(g("marker_size_m")), (float(offset[0]), float(offset[1]))),
+            geometry=GateGeometry(g("marker_size_m", float), (float(offset[0]), float(offset[1]))),
             geometry_by_id=by_id, only_known_ids=bool(by_id),
-            selection=str(g("selection")), expected_id=int(g("expected_id")),
-            tracking=bool(g("tracking")), search_scale=float(g("search_scale")),
-            search_subsample=bool(g("search_subsample")),
-            rescan_period=int(g("rescan_period")), roi_margin=float(g("roi_margin")),
-            roi_search_px=float(g("roi_search_px")), thresh_win_min=win, thresh_win_max=win,
-            edge_refine=bool(g("edge_refine")), upright_prior=bool(g("upright_prior")))
+            selection=g("selection", str), expected_id=g("expected_id", int),
+            tracking=g("tracking", bool), search_scale=g("search_scale", float),
+            search_subsample=g("search_subsample", bool),
+            rescan_period=g("rescan_period", int), roi_margin=g("roi_margin", float),
+            roi_search_px=g("roi_search_px", float), thresh_win_min=win, thresh_win_max=win,
+            edge_refine=g("edge_refine", bool), upright_prior=g("upright_prior", bool))
         cfg.validate()
-        if float(g("stats_period_s")) <= 0:
+        if g("stats_period_s", float) <= 0:
             raise ConfigError("stats_period_s must be positive")
         return cfg
 
@@ -148,6 +160,8 @@ class GateDetectorNode(Node):
 
     def _load_fallback_calibration(self):
         value = self.get_parameter("camera_file").value
+        if not isinstance(value, str):
+            raise ConfigError(f"camera_file must be a path string, got {value!r}")
         path = resolve_param_path(value, "camera") if value else default_camera_file()
         try:
             return load_calibration(path)
