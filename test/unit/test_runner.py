@@ -57,3 +57,16 @@ def test_defaults_match_design():
     assert args.timeout == 90.0 and args.no_video is False
     t = build_parser().parse_args(["tello", "--drone-ip", "127.0.0.1", "--driver-param", "command_port=18889"])
     assert t.drone_ip == "127.0.0.1" and t.driver_param == [("command_port", 18889)]
+
+
+def test_gate_order_helpers(params_dir):
+    from race_control.runner import expected_ids, search_directions
+    from tello_sim.track import load_track
+    three = load_track(params_dir / "tracks" / "three_gates.yaml")
+    assert expected_ids(three) == [0, 1, 2]
+    # from the start, gate 0 (y +0.2) is to the left; from gate 0's exit gate 1 (y -0.3) to the right
+    assert search_directions(three)[:2] == [1, -1]
+    shared = load_track(params_dir / "tracks" / "shared_id.yaml")
+    assert expected_ids(shared) is None                 # one id on every gate: the nearest wins
+    yawed = load_track(params_dir / "tracks" / "yawed.yaml")
+    assert search_directions(yawed)[1:4] == [1, 1, 1]   # the yawed track turns left
