@@ -90,7 +90,7 @@ class DetectorConfig:
     thresh_win_step: int = 10
     min_marker_px: float = 8.0          # smallest marker side searched, in pixels of the searched image
     small_marker_px: float = 400.0      # rejected quads up to this side (full-res px) are re-read at full res
-    max_verify: int = 6                 # at most this many per full-frame search
+    max_verify: int = 4                 # at most this many per full-frame search
     corner_subpix: bool = True          # full-resolution cornerSubPix of every corner
     edge_refine: bool = True            # then corners from lines fitted to the 4 outer edges (refine.py)
     upright_prior: bool = True          # IPPE ambiguity: prefer the upright gate when both fit
@@ -410,7 +410,7 @@ class GateDetector:
                 out.append(hit)
         return out
 
-    def _search_window(self, gray: GrayView, predicted: np.ndarray, marker_id: int | None
+    def _search_window(self, gray: GrayView, predicted: np.ndarray, marker_id: int | None, retry: bool = True
                        ) -> tuple[int, np.ndarray] | None:
         """Full-resolution search in a window around predicted corners; the hit (of that id,
         if given) nearest the prediction, in full-image coordinates."""
@@ -424,11 +424,24 @@ class GateDetector:
         if x1 - x0 < 16 or y1 - y0 < 16:
             return None
         # a big marker is found as well on every n-th pixel (its corners are refined at full
-        # resolution afterwards), at 1/n^2 of the cost
+        # resolution afterwards), at 1/n^2 of the cost; a miss there (motion blur smears the
+        # bits) is retried at full resolution, then with a wider threshold window, before the
+        # caller falls back to the full frame
         n = max(1, int(side // self.config.roi_search_px)) if self.config.roi_search_px > 0 else 1
-        # the threshold window follows the marker's module size
-        module = side / self._modules / n
-        win = _odd(min(max(module * 1.5, 5), 41))
+        attempts = [(n, 1.5)] + (([(1, 1.5)] if n > 1 else []) + [(1, 2.2)] if retry else [])
+        centre = predicted.mean(axis=0)
+        for step, win_modules in attempts:
+            # the threshold window follows the marker's module size
+            module = side / self._modules / step
+            detector = self._roi_detector(_odd(min(max(module * win_modules, 5), 41)))
+            corners, ids, _ = detector.detectMarkers(gray.crop(x0, y0, x1, y1, step=step))
+            hits = [(i, c * step + (x0, y0)) for i, c in markers_from_aruco(corners, ids)
+                    if marker_id is None or i == marker_id]
+            if hits:
+                return min(hits, key=lambda m: float(np.linalg.norm(m[1].mean(axis=0) - centre)))
+        return None
+
+    def _roi_detector(self, win: int):
         detector = self._roi_detectors.get(win)
         if detector is None:     # one detector per window size: no parameter copy per call
             p = self._base_parameters()
@@ -436,13 +449,7 @@ class GateDetector:
             p.maxMarkerPerimeterRate = 4.0
             p.adaptiveThreshWinSizeMin = p.adaptiveThreshWinSizeMax = win
             detector = self._roi_detectors[win] = cv2.aruco.ArucoDetector(self._dictionary, p)
-        corners, ids, _ = detector.detectMarkers(gray.crop(x0, y0, x1, y1, step=n))
-        hits = [(i, c * n + (x0, y0)) for i, c in markers_from_aruco(corners, ids)
-                if marker_id is None or i == marker_id]
-        if not hits:
-            return None
-        centre = predicted.mean(axis=0)
-        return min(hits, key=lambda m: float(np.linalg.norm(m[1].mean(axis=0) - centre)))
+        return detector
 
     def _search_tracks(self, gray: GrayView) -> list[tuple[int, np.ndarray]] | None:
         """Markers found in the tracked windows, or None when one was missed (then the caller
