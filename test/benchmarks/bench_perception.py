@@ -210,11 +210,18 @@ def accuracy_poses(track, calib, n: int, rng) -> list[tuple[np.ndarray, float]]:
     return out
 
 
+ACCURACY_VARIANTS = {"no edge refinement (cornerSubPix corners)": {"edge_refine": False},
+                     "no upright prior (IPPE blend by fit only)": {"upright_prior": False}}
+
+
 def accuracy(track, calib, n_per_preset: int, config: DetectorConfig) -> dict:
     gate = track.gates[0]
     k, dist = calib.camera_matrix, calib.distortion
-    errs = {"ours": [], "baseline": []}
-    detected = {"ours": 0, "baseline": 0}
+    makers = {"ours": lambda: GateDetector(config, k, dist), "baseline": lambda: BaselineDetector(config, k, dist)}
+    for name, change in ACCURACY_VARIANTS.items():
+        makers[name] = lambda change=change: GateDetector(replace(config, **change), k, dist)
+    errs: dict[str, list] = {name: [] for name in makers}
+    detected = {name: 0 for name in makers}
     total = 0
     for preset in PRESETS:
         renderer = CameraRenderer(track, calib, lighting=preset, seed=11)
@@ -223,8 +230,8 @@ def accuracy(track, calib, n_per_preset: int, config: DetectorConfig) -> dict:
             image = renderer.render(pos, yaw)
             p_true, r_true = gate_pose_in_optical(gate, pos, yaw)
             total += 1
-            for name, det in (("ours", GateDetector(config, k, dist)), ("baseline", BaselineDetector(config, k, dist))):
-                found = [g for g in det.detect(image).gates if g.marker_id == gate.marker_id]
+            for name, make in makers.items():
+                found = [g for g in make().detect(image).gates if g.marker_id == gate.marker_id]
                 if not found:
                     continue
                 g = found[0]
@@ -280,12 +287,19 @@ def main(argv: list[str]) -> int:
     print(f"speedup (mean ms baseline / ours): {speedup:.1f}x")
     print(f"\nAccuracy vs ground truth: {acc['samples']} random poses 0.6-2.5 m, +-30 deg, both presets "
           f"(detected: ours {acc['ours']['detected']}, baseline {acc['baseline']['detected']})")
-    print(f"{'mean abs error':<16} {'paper':>8} {'baseline':>9} {'ours':>8}")
+    print(f"{'mean abs error':<16} {'paper':>8} {'baseline':>9} {'ours':>8}   " +
+          "   ".join(f"ours, {n.split(' (')[0]}" for n in ACCURACY_VARIANTS))
+    variants = [acc[n] for n in ACCURACY_VARIANTS]
     for ax in "xyz":
-        print(f"{ax + ' (mm)':<16} {PAPER_MM[ax]:8.2f} {acc['baseline']['pose_mae_mm'][ax]:9.2f} {acc['ours']['pose_mae_mm'][ax]:8.2f}")
+        print(f"{ax + ' (mm)':<16} {PAPER_MM[ax]:8.2f} {acc['baseline']['pose_mae_mm'][ax]:9.2f} "
+              f"{acc['ours']['pose_mae_mm'][ax]:8.2f}   " +
+              "   ".join(f"{v['pose_mae_mm'][ax]:{len('ours, ' + n.split(' (')[0])}.2f}"
+                         for n, v in zip(ACCURACY_VARIANTS, variants)))
     for ax in ("roll", "pitch", "yaw"):
         print(f"{ax + ' (deg)':<16} {PAPER_DEG[ax]:8.2f} {acc['baseline']['angle_mae_deg'][ax]:9.2f} "
-              f"{acc['ours']['angle_mae_deg'][ax]:8.2f}")
+              f"{acc['ours']['angle_mae_deg'][ax]:8.2f}   " +
+              "   ".join(f"{v['angle_mae_deg'][ax]:{len('ours, ' + n.split(' (')[0])}.2f}"
+                         for n, v in zip(ACCURACY_VARIANTS, variants)))
 
     result = {"frames": len(frames),
               "ms_per_frame": {"ours": ours["ms_mean"], "baseline": base["ms_mean"]},
@@ -297,6 +311,7 @@ def main(argv: list[str]) -> int:
               "paper": {"pose_mae_mm": PAPER_MM, "angle_mae_deg": PAPER_DEG},
               "baseline_accuracy": {k2: acc["baseline"][k2] for k2 in ("pose_mae_mm", "angle_mae_deg", "detected")},
               "accuracy_samples": acc["samples"], "accuracy_detected": acc["ours"]["detected"],
+              "accuracy_variants": {n: acc[n] for n in ACCURACY_VARIANTS},
               "detail": {"ours": ours, "baseline": base},
               "levers": [{"lever": n, "ms_mean": r["ms_mean"], "ms_by_markers": r["ms_by_markers"],
                           "recall": r["recall"]} for n, r in lever_rows]}
