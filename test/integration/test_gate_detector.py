@@ -135,6 +135,19 @@ def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(ros_env,
             if probe.wait_for(lambda: why in proc.log_text(), 0.2):
                 break
         assert why in proc.log_text(), f"no warning for {why}"
+    # an all-zero camera_info (an uncalibrated driver) is no better than none: warned, file used
+    from sensor_msgs.msg import CameraInfo
+    info_pub = probe.publisher(CameraInfo, f"{NS}/camera_info", qos_profile_sensor_data)
+    zero_why = "camera_info has no focal length (all zero): using the intrinsics of the camera file"
+    for _ in range(50):
+        info_pub.publish(CameraInfo(width=960, height=720))
+        pub.publish(_image("bgr8", bgr, stamp))
+        if probe.wait_for(lambda: zero_why in proc.log_text(), 0.2):
+            break
+    assert zero_why in proc.log_text()
+    msg = probe.latest(f"{NS}/gate_pose")
+    p = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
+    assert np.linalg.norm(p - p_true) < 0.03
     for _ in range(30):        # a burst of the same bad frame: the warning is throttled
         pub.publish(bad)
     time.sleep(0.5)
