@@ -71,12 +71,11 @@ def test_gate_pose_within_tolerance(single, preset, distance_m, rel_yaw_deg):
     # lateral within 1 cm, depth within 2 % of the distance (+5 mm), orientation within 3 deg
     assert err[0] < 0.01 and err[1] < 0.01, f"lateral error {err[:2] * 1e3} mm"
     assert err[2] < 0.02 * distance_m + 0.005, f"depth error {err[2] * 1e3:.1f} mm at {distance_m} m"
-    # the gate's yaw (about optical y) is what the strategies steer by: within 3 deg. The tilt
-    # about optical x of a head-on 8 cm marker is ill-conditioned for 4-corner IPPE (the two
-    # planar solutions +-theta fit equally): seen up to ~4 deg at 1.5 m head-on, so 5 deg overall
+    # head-on, the two IPPE solutions fit about equally and are blended (picking one made a
+    # 4 deg tilt out of corner noise); the gate's yaw, what the strategies steer by, within 1 deg
     rv = cv2.Rodrigues(result.chosen.rotation @ r_true.T)[0].reshape(3)
-    assert abs(math.degrees(rv[1])) < 3.0, f"yaw error {math.degrees(rv[1]):.2f} deg"
-    assert angle_deg(result.chosen.rotation, r_true) < 5.0
+    assert abs(math.degrees(rv[1])) < 1.0, f"yaw error {math.degrees(rv[1]):.2f} deg"
+    assert angle_deg(result.chosen.rotation, r_true) < 3.0
 
 
 def test_depth_has_no_bias(single):
