@@ -22,30 +22,16 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float64
 
+from tello_driver.throttle import Throttle
 from tello_driver.calibration import CalibrationError, load_calibration
 from tello_driver.paths import default_camera_file, resolve_param_path
+from tello_driver.ros_msgs import CAMERA_FRAME, bgr_image_msg
 
 from .detector import SELECTIONS, ConfigError, DetectionResult, DetectorConfig, GateDetection, GateDetector, GateGeometry
 from .track_geometry import geometry_from_track
 from .image import ImageError, image_from_fields
 
-CAMERA_FRAME = "camera_optical_frame"
 RUNTIME_PARAMS = ("selection", "expected_id")
-
-
-class _Throttle:
-    """At most one message per key every period_s (wall clock, so it works under sim time)."""
-
-    def __init__(self, period_s: float = 5.0) -> None:
-        self.period_s = period_s
-        self._last: dict[str, float] = {}
-
-    def __call__(self, key: str) -> bool:
-        now = time.monotonic()
-        if now - self._last.get(key, -1e9) >= self.period_s:
-            self._last[key] = now
-            return True
-        return False
 
 
 def _pose(gate: GateDetection) -> Pose:
@@ -80,7 +66,7 @@ class GateDetectorNode(Node):
         p("edge_refine", True)
         p("upright_prior", True)
         p("stats_period_s", 10.0)
-        self._throttle = _Throttle()
+        self._throttle = Throttle()
         self.config = self._config_from_parameters()     # raises ConfigError: main() exits non-zero
         self._fallback = self._load_fallback_calibration()
         self._detector = GateDetector(self.config, self._fallback.camera_matrix, self._fallback.distortion)
@@ -230,13 +216,7 @@ class GateDetectorNode(Node):
         if self._debug_pub.get_subscription_count() > 0:
             from .debug import draw_detections
             annotated = draw_detections(image, result, self._detector.camera_matrix, self._detector.distortion)
-            dbg = Image()
-            dbg.header = msg.header
-            dbg.height, dbg.width = annotated.shape[:2]
-            dbg.encoding = "bgr8"
-            dbg.step = annotated.shape[1] * 3
-            dbg.data = annotated.tobytes()
-            self._debug_pub.publish(dbg)
+            self._debug_pub.publish(bgr_image_msg(annotated, msg.header.stamp, msg.header.frame_id))
 
 
 def main(args=None) -> int:

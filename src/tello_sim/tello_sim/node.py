@@ -39,6 +39,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from tello_driver.throttle import Throttle
 from tello_driver.dds import apply_large_image_profile
 from tello_driver.calibration import CalibrationError, load_calibration
 from tello_driver.paths import default_camera_file, resolve_param_path
@@ -58,21 +59,6 @@ DYNAMICS_PARAMS = tuple(f.name for f in fields(DynamicsConfig) if f.name != "rc_
 
 class ConfigError(ValueError):
     """An invalid parameter; the message names it."""
-
-
-class _Throttle:
-    """At most one message per key every period_s of wall time."""
-
-    def __init__(self, period_s: float = 5.0) -> None:
-        self.period_s = period_s
-        self._last: dict[str, float] = {}
-
-    def __call__(self, key: str) -> bool:
-        now = time.monotonic()
-        if now - self._last.get(key, -1e9) >= self.period_s:
-            self._last[key] = now
-            return True
-        return False
 
 
 def _yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
@@ -107,7 +93,7 @@ class TelloSimNode(Node):
         defaults = DynamicsConfig()
         for name in DYNAMICS_PARAMS:
             p(name, float(getattr(defaults, name)))
-        self._throttle = _Throttle()
+        self._throttle = Throttle()
         self.world, self._rtf, clock_rate_hz = self._world_from_parameters()   # raises ConfigError
         self._mapping = self.world.config.dynamics.rc_mapping
         self._lock = threading.Lock()
