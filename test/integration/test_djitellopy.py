@@ -59,6 +59,7 @@ for _ in range(20):
     time.sleep(0.05)
 tello.send_rc_control(0, 0, 0, 0)
 tello.land()
+time.sleep(0.3)   # the state string comes at 10 Hz: read one sent after the landing
 out["height_after_land_cm"] = tello.get_height()
 reader.stop()
 print("RESULT " + json.dumps(out), flush=True)

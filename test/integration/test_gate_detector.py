@@ -135,6 +135,12 @@ def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(ros_env,
             if probe.wait_for(lambda: why in proc.log_text(), 0.2):
                 break
         assert why in proc.log_text(), f"no warning for {why}"
+        if msg is bad:
+            # a burst of the same bad frame within the throttle period (5 s) warns no more
+            for _ in range(30):
+                pub.publish(bad)
+            time.sleep(0.5)
+            assert proc.log_text().count("unsupported encoding") == 1, "warnings are not throttled"
     # an all-zero camera_info (an uncalibrated driver) is no better than none: warned, file used
     from sensor_msgs.msg import CameraInfo
     info_pub = probe.publisher(CameraInfo, f"{NS}/camera_info", qos_profile_sensor_data)
@@ -148,9 +154,6 @@ def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(ros_env,
     msg = probe.latest(f"{NS}/gate_pose")
     p = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
     assert np.linalg.norm(p - p_true) < 0.03
-    for _ in range(30):        # a burst of the same bad frame: the warning is throttled
-        pub.publish(bad)
-    time.sleep(0.5)
     for encoding, msg in got.items():
         p = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
         assert np.linalg.norm(p - p_true) < 0.03, f"{encoding}: {p} vs {p_true}"
@@ -166,7 +169,6 @@ def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(ros_env,
     proc.stop()
     log = proc.log_text()
     assert "no camera_info received: using the intrinsics of the camera file" in log
-    assert log.count("unsupported encoding") == 1, "warnings are not throttled"
 
 
 def test_invalid_parameters_are_rejected_at_start(ros_env, tmp_path):

@@ -71,10 +71,11 @@ def test_sim_node_takeoff_fly_forward_images_and_truth(ros_env, processes, probe
     start_sim = sim_now()
     sent_nan = False
     while sim_now() - start_sim < 3.0:
-        if not sent_nan and sim_now() - start_sim > 1.0:
-            pub.publish(twist(float("nan")))
-            pub.publish(twist(0.3, float("inf")))
-            sent_nan = True
+        if sim_now() - start_sim > 1.0 and not sent_nan:
+            # cmd_vel is reliable depth 1: a later sample may replace one not yet delivered,
+            # so the bad commands go out over a few cycles until the sim says it dropped them
+            pub.publish(twist(float("nan")) if int(sim_now() * 10) % 2 else twist(0.3, float("inf")))
+            sent_nan = "NaN or inf" in proc.log_text()
         else:
             pub.publish(twist(0.3))
         time.sleep(0.1)
