@@ -14,7 +14,6 @@ import time
 from collections import deque
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
@@ -26,6 +25,7 @@ from tello_driver.throttle import Throttle
 from tello_driver.calibration import CalibrationError, load_calibration
 from tello_driver.paths import default_camera_file, resolve_param_path
 from tello_driver.ros_msgs import CAMERA_FRAME, bgr_image_msg
+from tello_driver.spin import spin_node
 
 from .detector import SELECTIONS, ConfigError, DetectionResult, DetectorConfig, GateDetection, GateDetector, GateGeometry
 from .track_geometry import geometry_from_track
@@ -220,23 +220,7 @@ class GateDetectorNode(Node):
 
 
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = GateDetectorNode()
-        rclpy.spin(node)
-    except ConfigError as exc:
-        rclpy.logging.get_logger("gate_detector").fatal(f"invalid parameters: {exc}")
-        code = 2
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    return spin_node(GateDetectorNode, "gate_detector", ConfigError, args)
 
 
 if __name__ == "__main__":

@@ -20,13 +20,14 @@ import sys
 import time
 from typing import Any
 
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Float64, Int32, String
 from std_srvs.srv import Trigger
+
+from tello_driver.spin import spin_node
 
 from .strategies import (STRATEGIES, VelocityCommand, config_from_parameters, default_parameters,
                          make_strategy, observation_from_pose, unknown_strategy_reason)
@@ -256,28 +257,13 @@ class RaceController(Node):
         return SetParametersResult(successful=True)
 
 
+def _hover(node: "RaceController") -> None:
+    """Leave the drone hovering, never with the last command active."""
+    node._cmd_pub.publish(to_twist(VelocityCommand()))
+
+
 def main(args=None) -> int:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = RaceController()
-        rclpy.spin(node)
-    except ConfigError as exc:
-        rclpy.logging.get_logger("race_controller").fatal(f"invalid parameters: {exc}")
-        code = 2
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            try:   # leave the drone hovering, never with the last command active
-                node._cmd_pub.publish(to_twist(VelocityCommand()))
-            except Exception:  # noqa: BLE001 - the context may already be gone
-                pass
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    return spin_node(RaceController, "race_controller", ConfigError, args, before_destroy=_hover)
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ from rclpy.clock import Clock as RosClock, ClockType
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
@@ -45,6 +45,7 @@ from tello_driver.calibration import CalibrationError, load_calibration
 from tello_driver.paths import default_camera_file, resolve_param_path
 from tello_driver.rc_mapping import RcMapping, twist_to_rc
 from tello_driver.ros_msgs import bgr_image_msg, camera_info_msg, stamp_from_seconds
+from tello_driver.spin import spin_node
 
 from .dynamics import DynamicsConfig
 from .track import TrackError, load_track
@@ -325,28 +326,8 @@ def main(args=None) -> int:
     # 2 MB images need a larger Fast DDS shared-memory segment on the writer's side, as in the
     # driver (tello_driver.dds); without it most best-effort frames are lost between processes.
     apply_large_image_profile()
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    executor = None
-    try:
-        node = TelloSimNode()
-        executor = MultiThreadedExecutor(num_threads=3)
-        executor.add_node(node)
-        executor.spin()
-    except ConfigError as exc:
-        rclpy.logging.get_logger("tello_sim").fatal(f"invalid parameters: {exc}")
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return code
+    return spin_node(TelloSimNode, "tello_sim", ConfigError, args,
+                     make_executor=lambda: MultiThreadedExecutor(num_threads=3))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,49 @@
+"""The one `main()` body of our ROS nodes: init, build, spin, and always clean up.
+
+A node whose parameters are invalid raises its ConfigError while being built; that is logged
+as one line naming the parameter and the process exits with code 2, so a runner or a test sees
+the reason and the status. Ctrl-C and an external shutdown end the spin quietly.
+"""
+from __future__ import annotations
+
+from typing import Callable, TypeVar
+
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+N = TypeVar("N", bound=Node)
+EXIT_INVALID_PARAMETERS = 2
+
+
+def spin_node(make_node: Callable[[], N], logger_name: str, config_error: type[Exception],
+              args: list[str] | None = None,
+              make_executor: Callable[[], Executor] = SingleThreadedExecutor,
+              before_destroy: Callable[[N], None] | None = None) -> int:
+    rclpy.init(args=args)
+    node: N | None = None
+    executor: Executor | None = None
+    code = 0
+    try:
+        node = make_node()
+        executor = make_executor()
+        executor.add_node(node)
+        executor.spin()
+    except config_error as exc:
+        rclpy.logging.get_logger(logger_name).fatal(f"invalid parameters: {exc}")
+        code = EXIT_INVALID_PARAMETERS
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None and before_destroy is not None:
+            try:
+                before_destroy(node)
+            except Exception:  # noqa: BLE001 - the context may already be gone
+                pass
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
