@@ -17,6 +17,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from .udp import DroneDatagrams
+
 _log = logging.getLogger(__name__)
 
 #: fields every SDK 2.0 (and 1.3) state string carries
@@ -160,9 +162,9 @@ class StateReceiver:
         self._lock = threading.Lock()
         self._latest: StateSample | None = None
         self._stop = threading.Event()
+        self._datagrams = DroneDatagrams(self._sock, config.drone_ip, self._stop, 4096)
         self.received = 0
         self.malformed = 0
-        self.ignored = 0
         self.last_error = ""
         self._thread = threading.Thread(target=self._run, name="tello-state", daemon=True)
 
@@ -178,19 +180,13 @@ class StateReceiver:
         with self._lock:
             return self._latest
 
+    @property
+    def ignored(self) -> int:
+        """Datagrams from any address other than the drone's."""
+        return self._datagrams.ignored
+
     def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data, (ip, _port) = self._sock.recvfrom(4096)
-            except socket.timeout:
-                continue
-            except OSError:
-                if self._stop.is_set():
-                    return
-                raise
-            if ip != self.config.drone_ip:
-                self.ignored += 1
-                continue
+        for data in self._datagrams:
             try:
                 state = parse_state(data)
             except StateParseError as exc:

@@ -17,9 +17,11 @@ import socket
 import threading
 import time
 from dataclasses import dataclass
-from typing import Callable, Iterator
+from typing import Callable
 
 import numpy as np
+
+from .udp import DroneDatagrams
 
 MAX_DATAGRAM = 1460   # the Tello's video datagram size; shorter = last datagram of a frame
 
@@ -139,8 +141,7 @@ class VideoReceiver:
         self._lock = threading.Lock()
         self._latest: DecodedFrame | None = None
         self._stop = threading.Event()
-        self.ignored_datagrams = 0
-        self.datagrams = 0
+        self._datagrams = DroneDatagrams(self._sock, config.drone_ip, self._stop, 65535)
         self._thread = threading.Thread(target=self._run, name="tello-video", daemon=True)
 
     @property
@@ -159,24 +160,17 @@ class VideoReceiver:
         with self._lock:
             return self._latest
 
-    def _datagrams(self) -> Iterator[bytes]:
-        while not self._stop.is_set():
-            try:
-                data, (ip, _port) = self._sock.recvfrom(65535)
-            except socket.timeout:
-                continue
-            except OSError:
-                if self._stop.is_set():
-                    return
-                raise
-            if ip != self.config.drone_ip:
-                self.ignored_datagrams += 1
-                continue
-            self.datagrams += 1
-            yield data
+    @property
+    def datagrams(self) -> int:
+        return self._datagrams.accepted
+
+    @property
+    def ignored_datagrams(self) -> int:
+        """Datagrams from any address other than the drone's."""
+        return self._datagrams.ignored
 
     def _run(self) -> None:
-        for datagram in self._datagrams():
+        for datagram in self._datagrams:
             frame_bytes = self._assembler.push(datagram)
             if frame_bytes is None:
                 continue
