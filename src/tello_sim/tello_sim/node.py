@@ -285,34 +285,27 @@ class TelloSimNode(Node):
             time.sleep(0.01)
         return False
 
-    def _on_takeoff(self, request, response):
+    def _manoeuvre(self, verb: str, begin, moving: str, done_status: str, response):
+        """Start takeoff or land and answer once it is over, like the SDK's `ok`."""
         with self._lock:
-            ok = self.world.takeoff()
+            ok = begin()
             status = self.world.state.status
         if not ok:
-            response.success, response.message = False, f"takeoff refused: drone is {status}"
+            response.success, response.message = False, f"{verb} refused: drone is {status}"
             return response
-        done = self._wait_until(lambda: self.world.state.status != "taking_off", 20.0)
+        done = self._wait_until(lambda: self.world.state.status != moving, 20.0)
         with self._lock:
             state = self.world.state
-        response.success = done and state.status == "flying"
-        response.message = (f"ok: flying at {state.position[2]:.2f} m" if response.success
-                            else f"takeoff did not finish: drone is {state.status}")
+        response.success = done and state.status == done_status
+        response.message = (f"ok: {done_status} at {state.position[2]:.2f} m" if response.success
+                            else f"{verb} did not finish: drone is {state.status}")
         return response
 
+    def _on_takeoff(self, request, response):
+        return self._manoeuvre("takeoff", self.world.takeoff, "taking_off", "flying", response)
+
     def _on_land(self, request, response):
-        with self._lock:
-            ok = self.world.land()
-            status = self.world.state.status
-        if not ok:
-            response.success, response.message = False, f"land refused: drone is {status}"
-            return response
-        done = self._wait_until(lambda: self.world.state.status != "landing", 20.0)
-        with self._lock:
-            status = self.world.state.status
-        response.success = done and status == "landed"
-        response.message = "ok: landed" if response.success else f"land did not finish: drone is {status}"
-        return response
+        return self._manoeuvre("land", self.world.land, "landing", "landed", response)
 
     def _on_emergency(self, request, response):
         with self._lock:
