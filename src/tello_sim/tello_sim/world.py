@@ -4,12 +4,18 @@ It owns the dynamics, the referee and (lazily) the camera renderer, advances phy
 rate, captures a frame at every image period with the pose of that instant, and releases each
 frame only once its latency has elapsed, stamped with the release time (capture + latency), as
 a real driver stamps a frame when it has decoded it. No rclpy here.
+
+Rendering is decoupled from capture: a frame holds the drone state of its capture instant and
+renders on first use of `image` (or in `render_pending()`, which the ROS node calls after it
+has published what is due). So a tick that releases a frame never renders one first, and the
+released frame goes out when the sim clock shows its stamp, not ~10 ms of rendering later.
 """
 from __future__ import annotations
 
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -61,8 +67,21 @@ class SimConfig:
 class Frame:
     stamp_s: float                        # when the frame becomes available: capture_s + latency
     capture_s: float
-    image: np.ndarray | None              # 720x960x3 uint8 BGR; None when config.render is False
     pose: tuple[np.ndarray, float]        # (position (3,), yaw_rad) at capture
+    #: renders the image of the capture instant; None once rendered, or when rendering is off
+    render: Callable[[], np.ndarray] | None = None
+    _image: np.ndarray | None = None
+
+    @property
+    def image(self) -> np.ndarray | None:
+        """720x960x3 uint8 BGR, rendered on first use; None when config.render is False."""
+        if self.render is not None:
+            self._image, self.render = self.render(), None
+        return self._image
+
+    @property
+    def rendered(self) -> bool:
+        return self.render is None
 
 
 class SimWorld:
@@ -166,13 +185,25 @@ class SimWorld:
         state = self.dynamics.state
         capture_t = self._next_capture_t()
         self._frame_index += 1
-        image = None
+        position, yaw = state.position.copy(), float(state.yaw_rad)
+        render = None
         if self.config.render:
-            image = self.renderer.render(state.position, state.yaw_rad, velocity_world=state.velocity_world,
-                                         yaw_rate_radps=state.yaw_rate_radps)
+            velocity, yaw_rate = state.velocity_world.copy(), float(state.yaw_rate_radps)
+            render = lambda: self.renderer.render(position, yaw, velocity_world=velocity,  # noqa: E731
+                                                  yaw_rate_radps=yaw_rate)
         self._frames_in_flight.append(Frame(stamp_s=capture_t + self.config.image_latency_s,
-                                            capture_s=capture_t, image=image,
-                                            pose=(state.position.copy(), state.yaw_rad)))
+                                            capture_s=capture_t, pose=(position, yaw), render=render))
+
+    def next_release_t(self) -> float:
+        """Sim time at which the next frame becomes available (its stamp)."""
+        if self._frames_in_flight:
+            return self._frames_in_flight[0].stamp_s
+        return self._next_capture_t() + self.config.image_latency_s
+
+    def render_pending(self) -> None:
+        """Render the captured frames still in flight, oldest first (off the release path)."""
+        for frame in self._frames_in_flight:
+            frame.image  # noqa: B018 - renders on first use
 
     def _release(self) -> None:
         while self._frames_in_flight and self._frames_in_flight[0].stamp_s <= self.t + 1e-9:
