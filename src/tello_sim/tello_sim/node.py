@@ -9,11 +9,16 @@ transient local, depth 100) and /clock out. Services takeoff, land, emergency (T
 Time: this node is the clock. A wall-clock timer advances sim time at real_time_factor (a late
 tick catches up at most max_step_wall_s, so an overloaded machine slows the sim down instead
 of making it jump) and publishes /clock; every message is stamped with sim time, and every other node runs
-with use_sim_time=true. The node itself does not use sim time.
+with use_sim_time=true. The node itself does not use sim time. A tick steps to each frame's
+release time, publishes /clock at that instant and then the frame, so an image goes out when
+the clock shows its stamp; frames captured during the tick are rendered after that, off the
+release path (SimWorld.render_pending).
 
 `takeoff` and `land` answer like the SDK's `ok`: once the drone is at height / on the floor
 (success=false at once when the drone refuses, e.g. takeoff while flying). `emergency` answers
-at once.
+at once. They are coroutines awaiting a future the tick resolves, so one thread runs the whole
+node: rclpy's MultiThreadedExecutor spent half of this process's CPU polling its futures, which
+left the sim below real time on two cores.
 
 Parameters: params/tello_sim.yaml. Only real_time_factor can change at runtime.
 """
@@ -30,8 +35,8 @@ import rclpy
 from rclpy.clock import Clock as RosClock, ClockType
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.task import Future
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
@@ -97,7 +102,7 @@ class TelloSimNode(Node):
         self._throttle = Throttle()
         self.world, self._rtf, clock_rate_hz = self._world_from_parameters()   # raises ConfigError
         self._mapping = self.world.config.dynamics.rc_mapping
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()     # one executor thread today; kept so a multi-threaded one stays safe
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         reliable_latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -107,12 +112,15 @@ class TelloSimNode(Node):
         self._truth_pub = self.create_publisher(PoseStamped, "ground_truth", 10)
         self._events_pub = self.create_publisher(String, "race_events", reliable_latched)
         self._clock_pub = self.create_publisher(Clock, "/clock", 10)
-        loop = MutuallyExclusiveCallbackGroup()
-        services = ReentrantCallbackGroup()     # takeoff/land wait while the loop keeps running
-        self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, 1, callback_group=loop)
+        self.create_subscription(Twist, "cmd_vel", self._on_cmd_vel, 1)
+        # a service coroutine awaiting the drone holds its callback group until it answers: in
+        # the default (mutually exclusive) group it would lock out the tick that resolves it
+        services = ReentrantCallbackGroup()
         self.create_service(Trigger, "takeoff", self._on_takeoff, callback_group=services)
         self.create_service(Trigger, "land", self._on_land, callback_group=services)
         self.create_service(Trigger, "emergency", self._on_emergency, callback_group=services)
+        #: (predicate, sim deadline, wall deadline, future) of services waiting for the drone
+        self._waiters: list[tuple] = []
 
         self._wall0 = time.monotonic()
         self._sim0 = 0.0
@@ -122,8 +130,7 @@ class TelloSimNode(Node):
         self._last_stats = time.monotonic()
         # a steady-clock timer: this node is the clock, so even with use_sim_time=true set on it
         # by mistake it must not wait for its own /clock
-        self.create_timer(1.0 / clock_rate_hz, self._tick, callback_group=loop,
-                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(1.0 / clock_rate_hz, self._tick, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         track = self.world.track
         self.get_logger().info(
             f"tello_sim: track {track.name} ({len(track.gates)} gates, {track.source}), "
@@ -214,24 +221,22 @@ class TelloSimNode(Node):
         max_step = float(self.get_parameter("max_step_wall_s").value) * self._rtf
         with self._lock:
             target = self._sim0 + (time.monotonic() - self._wall0) * self._rtf
-            dt = target - self.world.t
-            if dt > max_step:
+            if target - self.world.t > max_step:
                 # behind (overloaded): run slower than asked rather than jump
-                dt = max_step
-                self._wall0, self._sim0 = time.monotonic(), self.world.t + dt
-            if dt <= 0:
+                target = self.world.t + max_step
+                self._wall0, self._sim0 = time.monotonic(), target
+            if target <= self.world.t:
                 return
-            self.world.step(dt)
-            now = self.world.t
-            frames = self.world.pop_frames()
-            events = self.world.pop_events()
-            state = self.world.state
-        self._clock_pub.publish(Clock(clock=stamp_from_seconds(now)))
-        for frame in frames:
-            self._publish_frame(frame)
-        for event in events:
-            self._events_pub.publish(String(data=json.dumps(event)))
-            self.get_logger().info(f"race event: {json.dumps(event)}")
+            # step to each frame's release, so it goes out while /clock shows its stamp
+            while (release := self.world.next_release_t()) <= target:
+                self.world.step(max(0.0, release - self.world.t))
+                self._publish_now(self.world.t)
+            self.world.step(target - self.world.t)
+            self._publish_now(self.world.t)
+            now, state = self.world.t, self.world.state
+            self._resolve_waiters()
+            # frames captured in this tick: rendered now, ~0.1 s before they are due
+            self.world.render_pending()
         if now >= self._next_truth_t:
             self._next_truth_t = now + self._truth_period
             self._publish_truth(now, state)
@@ -241,6 +246,28 @@ class TelloSimNode(Node):
             self.get_logger().info(f"image msg+publish p50 {ms[len(ms) // 2]:.2f} ms max {ms[-1]:.2f} ms "
                                    f"over {len(ms)} frames; sim t {now:.1f} s")
             self.publish_ms.clear()
+
+    def _publish_now(self, now: float) -> None:
+        """/clock at `now`, then the frames and race events due by then."""
+        self._clock_pub.publish(Clock(clock=stamp_from_seconds(now)))
+        for frame in self.world.pop_frames():
+            self._publish_frame(frame)
+        for event in self.world.pop_events():
+            self._events_pub.publish(String(data=json.dumps(event)))
+            self.get_logger().info(f"race event: {json.dumps(event)}")
+
+    def _resolve_waiters(self) -> None:
+        pending = []
+        for predicate, deadline, wall_deadline, future in self._waiters:
+            if future.done():
+                continue
+            if predicate():
+                future.set_result(True)
+            elif self.world.t >= deadline or time.monotonic() >= wall_deadline:
+                future.set_result(False)
+            else:
+                pending.append((predicate, deadline, wall_deadline, future))
+        self._waiters = pending
 
     def _publish_frame(self, frame) -> None:
         if frame.image is None:
@@ -271,21 +298,16 @@ class TelloSimNode(Node):
         with self._lock:
             self.world.set_rc(rc)
 
-    def _wait_until(self, predicate, sim_timeout_s: float) -> bool:
-        """Wait (in this service thread) until predicate() or sim_timeout_s of sim time passed."""
+    def _until(self, predicate, sim_timeout_s: float) -> Future:
+        """A future the tick resolves: True once predicate(), False after sim_timeout_s of sim
+        time (or, should the sim stall, that much wall time plus 10 s)."""
+        future = Future()
         with self._lock:
-            deadline = self.world.t + sim_timeout_s
-        wall_deadline = time.monotonic() + sim_timeout_s / max(self._rtf, 1e-3) + 10.0
-        while rclpy.ok() and time.monotonic() < wall_deadline:
-            with self._lock:
-                if predicate():
-                    return True
-                if self.world.t >= deadline:
-                    return False
-            time.sleep(0.01)
-        return False
+            self._waiters.append((predicate, self.world.t + sim_timeout_s,
+                                  time.monotonic() + sim_timeout_s / max(self._rtf, 1e-3) + 10.0, future))
+        return future
 
-    def _manoeuvre(self, verb: str, begin, moving: str, done_status: str, response):
+    async def _manoeuvre(self, verb: str, begin, moving: str, done_status: str, response):
         """Start takeoff or land and answer once it is over, like the SDK's `ok`."""
         with self._lock:
             ok = begin()
@@ -293,7 +315,7 @@ class TelloSimNode(Node):
         if not ok:
             response.success, response.message = False, f"{verb} refused: drone is {status}"
             return response
-        done = self._wait_until(lambda: self.world.state.status != moving, 20.0)
+        done = await self._until(lambda: self.world.state.status != moving, 20.0)
         with self._lock:
             state = self.world.state
         response.success = done and state.status == done_status
@@ -301,11 +323,11 @@ class TelloSimNode(Node):
                             else f"{verb} did not finish: drone is {state.status}")
         return response
 
-    def _on_takeoff(self, request, response):
-        return self._manoeuvre("takeoff", self.world.takeoff, "taking_off", "flying", response)
+    async def _on_takeoff(self, request, response):
+        return await self._manoeuvre("takeoff", self.world.takeoff, "taking_off", "flying", response)
 
-    def _on_land(self, request, response):
-        return self._manoeuvre("land", self.world.land, "landing", "landed", response)
+    async def _on_land(self, request, response):
+        return await self._manoeuvre("land", self.world.land, "landing", "landed", response)
 
     def _on_emergency(self, request, response):
         with self._lock:
@@ -319,8 +341,7 @@ def main(args=None) -> int:
     # 2 MB images need a larger Fast DDS shared-memory segment on the writer's side, as in the
     # driver (tello_driver.dds); without it most best-effort frames are lost between processes.
     apply_large_image_profile()
-    return spin_node(TelloSimNode, "tello_sim", ConfigError, args,
-                     make_executor=lambda: MultiThreadedExecutor(num_threads=3))
+    return spin_node(TelloSimNode, "tello_sim", ConfigError, args)
 
 
 if __name__ == "__main__":
