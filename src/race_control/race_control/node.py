@@ -6,7 +6,8 @@ Wiring only; the strategies are race_control.strategies (pure, no rclpy).
        the strategy is done), also immediately on each new gate_pose to keep the image-stamp ->
        cmd_vel latency low; phase (String `<strategy>:<phase>` on each change, reliable,
        transient local); gates_passed (Int32, transient local); control_latency_ms (Float64: now
-       minus the stamp of the gate_pose behind each cmd_vel it caused).
+       minus the stamp of the gate_pose behind each cmd_vel it caused; under use_sim_time "now"
+       is sim time extrapolated from the last /clock, see latency.py).
 - services: start, stop (std_srvs/Trigger).
 - parameters (params/race_controller.yaml): strategy (changeable at runtime: an unknown name is
   rejected with the reason; a switch hovers for switch_hover_s, then starts the new strategy at
@@ -24,11 +25,13 @@ from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Int32, String
 from std_srvs.srv import Trigger
 
 from tello_driver.spin import spin_node
 
+from .latency import SimClockEstimate
 from .strategies import (STRATEGIES, VelocityCommand, config_from_parameters, default_parameters,
                          make_strategy, observation_from_pose, unknown_strategy_reason)
 
@@ -113,6 +116,10 @@ class RaceController(Node):
         self.create_service(Trigger, "stop", self._on_stop)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(1.0 / float(self._values["rate_hz"]), self._tick)
+        self._sim_clock: SimClockEstimate | None = None
+        if self.get_parameter("use_sim_time").value:
+            self._sim_clock = SimClockEstimate()
+            self.create_subscription(Clock, "/clock", self._on_clock, 10)
         self._publish_phase(force=True)
         self.get_logger().info(f"strategy {self._strategy.name}, {self._values['rate_hz']} Hz, "
                                f"gates_total {self._values['gates_total']}; waiting for start")
@@ -126,6 +133,15 @@ class RaceController(Node):
     # --- time ---------------------------------------------------------------------------------
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_clock(self, msg: Clock) -> None:
+        self._sim_clock.on_clock(msg.clock.sec + msg.clock.nanosec * 1e-9, time.monotonic())
+
+    def _latency_now_s(self, now_s: float) -> float:
+        """The time a cmd_vel goes out, for its latency: sim time without the tick rounding."""
+        if self._sim_clock is not None and self._sim_clock.ready:
+            return max(now_s, self._sim_clock.now(time.monotonic()))
+        return now_s
 
     # --- control ------------------------------------------------------------------------------
     def _command(self, gate, now_s: float) -> VelocityCommand:
@@ -167,7 +183,7 @@ class RaceController(Node):
         cmd = self._command(gate, now)
         self._publish(cmd)
         if self._running:
-            self._latency_pub.publish(Float64(data=(now - stamp_s) * 1000.0))
+            self._latency_pub.publish(Float64(data=(self._latency_now_s(now) - stamp_s) * 1000.0))
             # the controller's own share of that latency (wall clock, callback to publish)
             self._own_ms.append((time.perf_counter() - wall0) * 1000.0)
             if time.monotonic() - self._own_logged > 10.0 and self._own_ms:
