@@ -245,3 +245,22 @@ def test_only_known_ids_ignores_stray_markers():
     cfg = config_for(near, geometry_by_id={1: GateGeometry(0.08, (0.19, -0.19))}, only_known_ids=True)
     result = GateDetector(cfg, K, D).detect(image)
     assert [g.marker_id for g in result.gates] == [1]
+
+
+def test_direct_tracking_skips_the_window_search_and_keeps_the_pose(single, monkeypatch):
+    gate, renderers = single
+    tracked = GateDetector(config_for(gate), K, D)
+    searched = GateDetector(config_for(gate, direct_tracking=False), K, D)
+    windows = []
+    original = GateDetector._search_window
+    monkeypatch.setattr(GateDetector, "_search_window",
+                        lambda self, *a, **k: windows.append(self) or original(self, *a, **k))
+    for i in range(10):
+        position, yaw = drone_looking_at_marker(gate, 1.8 - 0.05 * i, 6.0 - i)
+        image = renderers["daylight"].render(position, yaw)
+        a, b = tracked.detect(image), searched.detect(image)
+        assert a.chosen is not None and b.chosen is not None
+        assert np.linalg.norm(a.chosen.position_m - b.chosen.position_m) < 0.003
+    # the first frame is a full search (which re-reads its hit in a window); after that the
+    # tracked detector found the marker from its prediction alone, the other searched each frame
+    assert windows.count(tracked) <= 1 and windows.count(searched) >= 9

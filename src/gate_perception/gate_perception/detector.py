@@ -3,11 +3,13 @@
 Pure (no rclpy). The pipeline of the paper (detect every full frame with OpenCV defaults, pose
 per marker) lives in baseline.py for the benchmark; this one is the fast and accurate version:
 
-- tracking: while markers are known, search only a window around each predicted marker (last
-  corners moved by the last image velocity, grown by `roi_margin` marker sides) at full
-  resolution, converting only that window to gray; fall back to a full-frame search in the
-  same frame when a tracked marker is missed, and rescan the full frame every `rescan_period`
-  frames to pick up gates coming into view;
+- tracking: while markers are known, each is first refined straight from its predicted corners
+  (last corners moved by their last image velocity) by the edge fit below, and kept when every
+  side shows its edge and the refined quad still reads as that id (bits.py); that skips the
+  search. Otherwise search a window around the prediction (grown by `roi_margin` marker sides)
+  at full resolution, converting only that window to gray; fall back to a full-frame search in
+  the same frame when a tracked marker is missed there too, and rescan the full frame every
+  `rescan_period` frames to pick up gates coming into view;
 - lost mode: the full-frame search runs on the green channel subsampled by `search_scale`
   (x0.5) with one tuned adaptive-threshold window; every hit is detected again in a
   full-resolution window, and every rejected quad (a far marker whose bits are too few pixels
@@ -29,11 +31,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Mapping, Sequence
 
 import cv2
 import numpy as np
 
+from .bits import marker_bits_match
 from .image import GrayView
 from .refine import refine_corners_by_edges
 
@@ -60,6 +64,10 @@ class GateGeometry:
 
     def object_points(self) -> np.ndarray:
         """Marker corners in the marker frame, in ArUco's corner order (TL, TR, BR, BL)."""
+        return self._object_points.copy()
+
+    @cached_property
+    def _object_points(self) -> np.ndarray:    # per detection otherwise: cached, never handed out
         h = self.marker_size_m / 2.0
         return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
 
@@ -79,6 +87,9 @@ class DetectorConfig:
     expected_id: int = -1
     # --- speed levers (see the module docstring; the benchmark measures each) ---
     tracking: bool = True
+    #: tracked markers refined from the prediction and identified by their bits, no search
+    direct_tracking: bool = True
+    direct_min_edge_fraction: float = 0.75   # of a side's samples that must see the edge
     roi_margin: float = 0.5             # marker sides added on each side of the predicted marker
     roi_min_px: int = 48
     roi_search_px: float = 32.0         # markers larger than 2x this are searched on every n-th pixel (0: never)
@@ -114,6 +125,8 @@ class DetectorConfig:
             raise ConfigError(f"roi_search_px must be >= 0 (0: never subsample), got {self.roi_search_px}")
         if self.roi_margin < 0.1:
             raise ConfigError(f"roi_margin must be >= 0.1 marker sides, got {self.roi_margin}")
+        if not 0.0 <= self.direct_min_edge_fraction <= 1.0:
+            raise ConfigError(f"direct_min_edge_fraction must be in [0, 1], got {self.direct_min_edge_fraction}")
         if self.rescan_period < 1:
             raise ConfigError(f"rescan_period must be >= 1 frame, got {self.rescan_period}")
         if self.thresh_win_min < 3 or self.thresh_win_max < self.thresh_win_min or self.thresh_win_step < 1:
@@ -200,7 +213,7 @@ def solve_marker_pose(corners_px: np.ndarray, geometry: GateGeometry, camera_mat
                       distortion: np.ndarray, upright_prior: bool = True
                       ) -> tuple[np.ndarray, np.ndarray, float] | None:
     """(R marker->optical, t marker centre, reprojection error px) or None when PnP fails."""
-    obj = geometry.object_points()
+    obj = geometry._object_points
     img = np.ascontiguousarray(corners_px, dtype=np.float64).reshape(4, 1, 2)
     try:
         n, rvecs, tvecs, errors = cv2.solvePnPGeneric(obj, img, camera_matrix, distortion,
@@ -213,7 +226,7 @@ def solve_marker_pose(corners_px: np.ndarray, geometry: GateGeometry, camera_mat
     candidates = []
     for rvec, tvec, err in zip(rvecs, tvecs, errors):
         t = np.asarray(tvec, dtype=float).reshape(3)
-        if t[2] <= 0 or not np.all(np.isfinite(t)):
+        if not (t[2] > 0 and math.isfinite(t[0] + t[1] + t[2])):
             continue
         r, _ = cv2.Rodrigues(np.asarray(rvec, dtype=float))
         candidates.append((float(err), r, t))
@@ -229,16 +242,16 @@ def solve_marker_pose(corners_px: np.ndarray, geometry: GateGeometry, camera_mat
     # Gaussian prior on the gate's up axis versus the camera's up (gates stand upright, the
     # Tello flies within ~UPRIGHT_SIGMA_DEG of level).
     (e1, r1, t1), (e2, r2, t2) = candidates[:2]
-    log_w = np.array([-(8 * e * e) / (2 * CORNER_SIGMA_PX ** 2) for e in (e1, e2)])
+    log_w = [-(8 * e * e) / (2 * CORNER_SIGMA_PX ** 2) for e in (e1, e2)]
     if upright_prior:
         for k, r in enumerate((r1, r2)):
-            tilt = math.acos(float(np.clip(-r[1, 1], -1.0, 1.0)))
+            tilt = math.acos(min(1.0, max(-1.0, -float(r[1, 1]))))
             log_w[k] -= tilt * tilt / (2 * math.radians(UPRIGHT_SIGMA_DEG) ** 2)
-    w = np.exp(log_w - log_w.max())
-    w /= w.sum()
-    if w.min() < 1e-4:     # one solution clearly wins: no blending
-        k = int(np.argmax(w))
-        return (r1, t1, e1) if k == 0 else (r2, t2, e2)
+    top = max(log_w)
+    w = [math.exp(v - top) for v in log_w]
+    w = [v / (w[0] + w[1]) for v in w]
+    if min(w) < 1e-4:     # one solution clearly wins: no blending
+        return (r1, t1, e1) if w[0] > w[1] else (r2, t2, e2)
     q1, q2 = rotation_to_quaternion(r1), rotation_to_quaternion(r2)
     if q1 @ q2 < 0:
         q2 = -q2
@@ -270,7 +283,7 @@ def select_gate(gates: Sequence[GateDetection], selection: str, expected_id: int
 class _Track:
     marker_id: int
     corners: np.ndarray             # (4, 2) last full-resolution corners
-    velocity: np.ndarray            # (2,) px per frame of the centroid
+    velocity: np.ndarray            # (4, 2) px per frame of each corner
 
 
 def _odd(n: float) -> int:
@@ -289,6 +302,7 @@ class GateDetector:
         # modules across a marker, black border included (6 for 4x4, 7 for 5x5 / ARUCO_ORIGINAL)
         self._modules = int(self._dictionary.markerSize) + 2
         self._full = cv2.aruco.ArucoDetector(self._dictionary, self._full_parameters())
+        self._bits: dict[int, np.ndarray] = {}      # id -> its inner bits (1 = white), on demand
         self._roi_detectors: dict[int, object] = {}
         self._tracks: list[_Track] = []
         self._frames_since_full = 0
@@ -461,6 +475,11 @@ class GateDetector:
             extent = np.ptp(predicted, axis=0) * (1 + 2 * self.config.roi_margin)
             if extent[0] * extent[1] > 0.5 * w * h:
                 return None   # a huge marker: the (decimated) full search is cheaper
+            direct = self._track_direct(gray, predicted, track.marker_id) if self.config.direct_tracking else None
+            if direct is not None:
+                if not any(np.allclose(direct, c, atol=2.0) for _, c in found):
+                    found.append((track.marker_id, direct))
+                continue
             # the hit nearest the prediction (another gate with the same id may be in the window)
             hit = self._search_window(gray, predicted, track.marker_id)
             if hit is None:
@@ -469,6 +488,45 @@ class GateDetector:
                 continue   # two tracks converged onto one marker
             found.append((hit[0], self._refine(gray, hit[1])))
         return found
+
+    def _track_direct(self, gray: GrayView, predicted: np.ndarray, marker_id: int) -> np.ndarray | None:
+        """Corners of a tracked marker refined from its prediction, or None (then the window
+        search runs): every side must show its edge, a prediction that was off by more than a
+        quarter module is refined again and must then have settled, and the quad must read as
+        `marker_id`."""
+        h, w = gray.shape
+        xs, ys = predicted[:, 0].tolist(), predicted[:, 1].tolist()
+        lo_x, lo_y, hi_x, hi_y = min(xs), min(ys), max(xs), max(ys)
+        side = max(hi_x - lo_x, hi_y - lo_y)
+        module = side / self._modules
+        pad = int(math.ceil(min(6.0, max(1.5, 0.5 * module)))) + 3
+        if side < 3 * self._modules or lo_x < pad or lo_y < pad or hi_x > w - 1 - pad or hi_y > h - 1 - pad:
+            return None      # tiny, or at the image border: leave it to the search
+        x0, y0 = int(lo_x) - pad, int(lo_y) - pad
+        crop = gray.crop(x0, y0, int(hi_x) + pad + 2, int(hi_y) + pad + 2)
+        origin = np.array([x0, y0], dtype=np.float64)
+        refine = lambda c: refine_corners_by_edges(  # noqa: E731
+            crop, origin, c, self.camera_matrix, self.distortion, self._modules,
+            min_edge_fraction=self.config.direct_min_edge_fraction)
+        corners = refine(predicted)
+        if corners is None:
+            return None
+        # the edge fit reads the edge within +-reach of the predicted side; a prediction off by
+        # a third of that cuts the edge's profile and biases the fit toward the prediction, so
+        # fit again from the first result, which must then have settled
+        reach = min(6.0, max(1.5, 0.5 * module))
+        if float(np.abs(corners - predicted).max()) > reach / 3.0:
+            again = refine(corners)
+            if again is None or float(np.abs(again - corners).max()) > reach / 3.0:
+                return None
+            corners = again
+        bits = self._bits.get(marker_id)
+        if bits is None:
+            bits = self._bits[marker_id] = cv2.aruco.Dictionary.getBitsFromByteList(
+                self._dictionary.bytesList[marker_id:marker_id + 1], self._dictionary.markerSize).astype(bool)
+        if not marker_bits_match(crop, origin, corners, bits, int(self._dictionary.maxCorrectionBits)):
+            return None
+        return corners
 
     def _refine(self, gray: GrayView, corners: np.ndarray) -> np.ndarray:
         """Full-resolution corners: lines fitted to the four outer edges (refine.py) from the
@@ -517,14 +575,22 @@ class GateDetector:
             return
         new: list[_Track] = []
         for marker_id, corners in markers:
-            centre = corners.mean(axis=0)
+            cx, cy = (float(v) for v in corners.mean(axis=0))
+            velocity = _ZERO_VELOCITY
             prev = [t for t in self._tracks if t.marker_id == marker_id]
-            velocity = np.zeros(2)
             if prev:
-                nearest = min(prev, key=lambda t: float(np.linalg.norm(t.corners.mean(axis=0) - centre)))
-                step = centre - nearest.corners.mean(axis=0)
-                side = float(np.max(np.ptp(corners, axis=0)))
-                if np.linalg.norm(step) < 2.0 * side:
-                    velocity = step
+                def gap(t: _Track) -> float:
+                    c = t.corners.mean(axis=0)
+                    return math.hypot(float(c[0]) - cx, float(c[1]) - cy)
+                nearest = min(prev, key=gap)
+                xs, ys = corners[:, 0], corners[:, 1]
+                side = max(float(xs.max() - xs.min()), float(ys.max() - ys.min()))
+                if gap(nearest) < 2.0 * side:
+                    # per corner, so the prediction follows the marker growing on the approach
+                    # and turning in the image, not only its centre moving
+                    velocity = corners - nearest.corners
             new.append(_Track(marker_id, corners.copy(), velocity))
         self._tracks = new
+
+
+_ZERO_VELOCITY = np.zeros((4, 2))
