@@ -14,6 +14,7 @@ Vectorised over the four sides (a per-frame cost of a few hundred microseconds i
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import cv2
@@ -25,72 +26,85 @@ MAX_SAMPLES = 40      # samples along a side at most
 
 
 @lru_cache(maxsize=1024)
-def _grid(n_samples: int, n_offsets: int, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _grid(n_samples: int, n_offsets: int, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions along a side (fractions of it) and the centres of the gradient bins across it."""
     ts = np.linspace(0.15, 0.85, n_samples)
     offsets = (np.arange(n_offsets) - (n_offsets - 1) / 2.0) * step
     mids = offsets[:-1] + step / 2
-    return ts, offsets, mids
-
-
-def _fit_lines(points: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """(4, 3) lines a x + b y = c, total least squares through each side's weighted points."""
-    wsum = weights.sum(axis=1, keepdims=True)
-    mean = (points * weights[..., None]).sum(axis=1) / wsum
-    q = (points - mean[:, None, :]) * np.sqrt(weights)[..., None]
-    cxx = np.einsum("ij,ij->i", q[..., 0], q[..., 0])
-    cxy = np.einsum("ij,ij->i", q[..., 0], q[..., 1])
-    cyy = np.einsum("ij,ij->i", q[..., 1], q[..., 1])
-    theta = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)     # direction of each side
-    a, b = -np.sin(theta), np.cos(theta)
-    return np.column_stack([a, b, a * mean[:, 0] + b * mean[:, 1]])
+    return ts, mids
 
 
 def refine_corners_by_edges(gray: np.ndarray, origin: np.ndarray, corners: np.ndarray, camera_matrix: np.ndarray,
-                            distortion: np.ndarray, modules: int) -> np.ndarray | None:
+                            distortion: np.ndarray, modules: int, min_edge_fraction: float = 0.0
+                            ) -> np.ndarray | None:
     """Refined (4, 2) distorted-pixel corners (TL TR BR BL) of the full image, or None when a
-    side shows too little edge (occluded, blurred away): the caller keeps its corners.
+    side shows too little edge (occluded, blurred away; or, with `min_edge_fraction`, fewer
+    than that fraction of a side's samples see a clear edge): the caller keeps its corners.
 
     `gray` is a window of the full image whose top-left pixel is at `origin` (x, y); it must
     hold the marker plus a few pixels (samples beyond it repeat the border)."""
-    corners = np.asarray(corners, dtype=np.float64).reshape(4, 2) - origin
-    nxt = corners[[1, 2, 3, 0]]
-    side = nxt - corners
-    lengths = np.sqrt((side * side).sum(axis=1))
-    if lengths.min() < 4.0:
+    c = np.asarray(corners, dtype=np.float64).reshape(4, 2) - origin
+    pts = c.tolist()
+    sides = [(pts[(i + 1) % 4][0] - pts[i][0], pts[(i + 1) % 4][1] - pts[i][1]) for i in range(4)]
+    lengths = [math.hypot(sx, sy) for sx, sy in sides]
+    shortest = min(lengths)
+    if shortest < 4.0:
         return None
-    module = float(lengths.mean()) / modules
-    normals = np.column_stack([side[:, 1], -side[:, 0]]) / lengths[:, None]
-    # outward: ArUco orders corners clockwise in the image, but do not rely on it
-    if float(((corners + nxt) / 2 - corners.mean(axis=0)).ravel() @ normals.ravel()) < 0:
-        normals = -normals
+    module = sum(lengths) / 4.0 / modules
+    # outward normals: ArUco orders corners clockwise in the image (y down), but do not rely
+    # on it; the sign of the polygon's area tells
+    area2 = sum(pts[i][0] * sides[i][1] - sides[i][0] * pts[i][1] for i in range(4))
+    sign = 1.0 if area2 >= 0 else -1.0
+    normals = [(sign * sy / n, -sign * sx / n) for (sx, sy), n in zip(sides, lengths)]
 
     # enough samples for a sub-pixel line, few enough to stay cheap on big markers
-    n_s = int(min(MAX_SAMPLES, max(6, lengths.min() / 1.5)))
+    n_s = int(min(MAX_SAMPLES, max(6, shortest / 1.5)))
     reach = min(6.0, max(1.5, 0.5 * module))
     step = max(STEP_PX, 2 * reach / MAX_OFFSETS)
-    ts, offsets, mids = _grid(n_s, int(round(2 * reach / step)) + 1, step)
-    base = corners[:, None, :] + ts[None, :, None] * side[:, None, :]                       # (4, S, 2)
-    pts = (base[:, :, None, :] + offsets[None, None, :, None] * normals[:, None, None, :]).astype(np.float32)
-    prof = cv2.remap(gray.astype(np.float32), pts[..., 0].reshape(1, -1), pts[..., 1].reshape(1, -1),
-                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(4, n_s, len(offsets))
-    grad = np.maximum(prof[..., 1:] - prof[..., :-1], 0.0)                                   # rising only
+    n_o = int(round(2 * reach / step)) + 1
+    ts, mids = _grid(n_s, n_o, step)
+    # each side's profile strip (n_s samples along it x n_o across it) is an affine image of
+    # the window: one warpAffine per side samples it
+    src = gray.astype(np.float32)
+    prof = np.empty((4, n_s, n_o), dtype=np.float32)
+    dt = 0.7 / (n_s - 1)
+    half = (n_o - 1) / 2.0 * step
+    for i in range(4):
+        (px, py), (sx, sy), (nx, ny) = pts[i], sides[i], normals[i]
+        m = np.array([[step * nx, dt * sx, px + 0.15 * sx - half * nx],
+                      [step * ny, dt * sy, py + 0.15 * sy - half * ny]])
+        cv2.warpAffine(src, m, (n_o, n_s), dst=prof[i], flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                       borderMode=cv2.BORDER_REPLICATE)
+    grad = prof[..., 1:] - prof[..., :-1]
+    np.maximum(grad, 0.0, out=grad)                                                          # rising only
     weight = grad.sum(axis=2)                                                               # (4, S)
     off = (grad @ mids) / np.maximum(weight, 1e-9)
     # a sample without a clear rising edge (glare, blur, the bar behind) does not vote
     good = (weight > 5.0) & (weight > 0.4 * weight.mean(axis=1, keepdims=True))
-    if good.sum(axis=1).min() < 4:
+    counts = good.sum(axis=1)
+    if int(counts.min()) < max(4, min_edge_fraction * n_s):
         return None
-    edge = base + off[..., None] * normals[:, None, :] + origin                              # (4, S, 2)
+    side_arr = np.array(sides)
+    normal_arr = np.array(normals)
+    edge = (c + origin)[:, None, :] + ts[None, :, None] * side_arr[:, None, :] + off[..., None] * normal_arr[:, None, :]
     # straight in undistorted (normalised) coordinates: lens distortion bends long edges
     und = cv2.undistortPoints(edge.reshape(-1, 1, 2), camera_matrix, distortion).reshape(4, n_s, 2)
-    lines = _fit_lines(und, good.astype(np.float64))
+    lines = []
+    for i in range(4):
+        vx, vy, x0, y0 = cv2.fitLine(und[i][good[i]].astype(np.float32), cv2.DIST_L2, 0, 0.0, 0.0).ravel().tolist()
+        lines.append((-vy, vx, -vy * x0 + vx * y0))       # a x + b y = c
     # corner i is where side i-1 (corner i-1 -> i) meets side i (corner i -> i+1)
-    prev = lines[[3, 0, 1, 2]]
-    a1, b1, c1 = prev[:, 0], prev[:, 1], prev[:, 2]
-    a2, b2, c2 = lines[:, 0], lines[:, 1], lines[:, 2]
-    det = a1 * b2 - a2 * b1
-    if np.abs(det).min() < 1e-6:
-        return None
-    xy = np.column_stack([(c1 * b2 - c2 * b1) / det, (a1 * c2 - a2 * c1) / det, np.ones(4)])
-    pix, _ = cv2.projectPoints(xy, np.zeros(3), np.zeros(3), camera_matrix, distortion)
+    xy = np.ones((4, 3))
+    for i in range(4):
+        a1, b1, c1 = lines[i - 1]
+        a2, b2, c2 = lines[i]
+        det = a1 * b2 - a2 * b1
+        if abs(det) < 1e-6:
+            return None
+        xy[i, 0] = (c1 * b2 - c2 * b1) / det
+        xy[i, 1] = (a1 * c2 - a2 * c1) / det
+    pix, _ = cv2.projectPoints(xy, _ZERO3, _ZERO3, camera_matrix, distortion)
     return pix.reshape(4, 2)
+
+
+_ZERO3 = np.zeros(3)
