@@ -14,7 +14,10 @@
    scratch (no tracking); mean absolute error of the gate centre (mm, optical x/y/z) and of the
    gate orientation (deg; roll about the optical z axis, pitch about x, yaw about y, from the
    rotation vector of R_est R_true^T).
-3. Levers: the same sequence with the speed levers switched on one after another.
+3. Levers: the same sequence with the speed levers switched on one after another. Along the
+   sequence the gate centre error of every correct detection is also averaged, so the
+   tracking levers (whose corners never come from a from-scratch detection) are held to the
+   truth too, not only the from-scratch poses of part 2.
 
     .venv/bin/python test/benchmarks/bench_perception.py [--quick]
 writes out/bench/perception.json.
@@ -154,6 +157,14 @@ def correct(result, gate, position, yaw) -> bool:
     return any(g.marker_id == gate.marker_id and np.linalg.norm(g.position_m - p_true) < tol for g in result.gates)
 
 
+def position_error_mm(result, gate, position, yaw) -> np.ndarray:
+    """|x|, |y|, |z| error (mm, optical) of the detection of `gate` nearest its true centre."""
+    p_true, _ = gate_pose_in_optical(gate, np.asarray(position), yaw)
+    g = min((g for g in result.gates if g.marker_id == gate.marker_id),
+            key=lambda g: float(np.linalg.norm(g.position_m - p_true)))
+    return np.abs(g.position_m - p_true) * 1e3
+
+
 def run_sequences(makers: dict, frames, images, track, repeats: int) -> dict[str, dict]:
     """Every detector on every frame, interleaved frame by frame (so a burst of load from other
     processes hits all of them alike), each keeping its own tracking state per preset; per
@@ -161,6 +172,7 @@ def run_sequences(makers: dict, frames, images, track, repeats: int) -> dict[str
     names = list(makers)
     times = {n: np.full(len(frames), np.inf) for n in names}
     hits = {n: np.zeros(len(frames), dtype=bool) for n in names}
+    errors_mm = {n: [] for n in names}     # gate centre error of each correct detection
     for rep in range(repeats):
         detectors: dict[tuple[str, str], object] = {}
         for i, (f, img) in enumerate(zip(frames, images)):
@@ -174,6 +186,8 @@ def run_sequences(makers: dict, frames, images, track, repeats: int) -> dict[str
                 tgt = f["target"]
                 if rep == 0 and tgt is not None and tgt in f["visible"]:
                     hits[n][i] = correct(result, track.gates[tgt], f["position"], f["yaw"])
+                    if hits[n][i]:
+                        errors_mm[n].append(position_error_mm(result, track.gates[tgt], f["position"], f["yaw"]))
     eligible = np.array([f["target"] is not None and f["target"] in f["visible"] for f in frames])
     n_vis = np.array([len(f["visible"]) for f in frames])
     cat = {"none": n_vis == 0, "one": n_vis == 1, "several": n_vis >= 2}
@@ -184,6 +198,8 @@ def run_sequences(makers: dict, frames, images, track, repeats: int) -> dict[str
                   "ms_by_markers": {k: (float(t[m].mean()) if m.any() else None) for k, m in cat.items()},
                   "frames_by_markers": {k: int(m.sum()) for k, m in cat.items()},
                   "recall": float(hits[n][eligible].mean()) if eligible.any() else float("nan"),
+                  "tracked_pose_mae_mm": (np.mean(errors_mm[n], axis=0).round(2).tolist()
+                                          if errors_mm[n] else None),
                   "eligible": int(eligible.sum())}
     return out
 
@@ -265,7 +281,8 @@ def main(argv: list[str]) -> int:
                                                                        thresh_win_step=10, min_marker_px=7.2)),
         ("+ one tuned threshold window (5 px)", replace(config, tracking=False, search_scale=1.0, min_marker_px=7.2)),
         ("+ decimated search (x0.5), full-res re-read+refine", replace(config, tracking=False)),
-        ("+ ROI tracking (ours)", config),
+        ("+ ROI tracking: window search per marker", replace(config, direct_tracking=False)),
+        ("+ direct tracking: edges from prediction + bits (ours)", config),
     ]
     makers = {name: ((lambda: BaselineDetector(config, k, dist)) if cfg is None
                      else (lambda cfg=cfg: GateDetector(cfg, k, dist))) for name, cfg in levers}
@@ -284,7 +301,10 @@ def main(argv: list[str]) -> int:
         f = lambda v: f"{v:6.2f}" if v is not None else "     -"  # noqa: E731
         print(f"{name:<50} {r['ms_mean']:8.2f} {r['ms_p50']:6.2f} {r['ms_max']:6.2f} {f(by['none'])} {f(by['one'])} "
               f"{f(by['several']):>7} {r['recall']:7.3f}")
-    print(f"speedup (mean ms baseline / ours): {speedup:.1f}x")
+    print(f"speedup (mean ms baseline / ours): {speedup:.2f}x")
+    print("gate centre error along the sequence (correct detections, mean |x| |y| |z| mm): " +
+          "; ".join(f"{name.split(':')[0].split(' (')[0]} {r['tracked_pose_mae_mm']}" for name, r in
+                    (lever_rows[0], lever_rows[-2], lever_rows[-1])))
     print(f"\nAccuracy vs ground truth: {acc['samples']} random poses 0.6-2.5 m, +-30 deg, both presets "
           f"(detected: ours {acc['ours']['detected']}, baseline {acc['baseline']['detected']})")
     print(f"{'mean abs error':<16} {'paper':>8} {'baseline':>9} {'ours':>8}   " +
@@ -314,7 +334,8 @@ def main(argv: list[str]) -> int:
               "accuracy_variants": {n: acc[n] for n in ACCURACY_VARIANTS},
               "detail": {"ours": ours, "baseline": base},
               "levers": [{"lever": n, "ms_mean": r["ms_mean"], "ms_by_markers": r["ms_by_markers"],
-                          "recall": r["recall"]} for n, r in lever_rows]}
+                          "recall": r["recall"], "tracked_pose_mae_mm": r["tracked_pose_mae_mm"]}
+                         for n, r in lever_rows]}
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "perception.json").write_text(json.dumps(result, indent=2))
     print(f"\nwrote {OUT / 'perception.json'}")
