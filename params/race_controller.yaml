@@ -43,6 +43,8 @@
     drone_frame.search_yaw_rate_radps: 0.35
     drone_frame.backoff_within_m: 1.0
     drone_frame.backoff_speed_mps: 0.1
+    drone_frame.lookahead_min_m: 1.0     # during the pass a gate beyond this is the next one: kept and flown to after the pass (the runner points the detector at it when the pass begins); 0 = off
+    drone_frame.search_up_mps: 0.2       # lost: first make up the height the gate was last seen at (a lower next marker leaves the view at the bottom); 0 = off
     gate_frame.d1_m: 0.9
     gate_frame.delta2_m: 0.15
     gate_frame.pivot_tolerance_m: 0.2
@@ -65,3 +67,5 @@
     gate_frame.search_yaw_rate_radps: 0.35
     gate_frame.backoff_within_m: 1.0
     gate_frame.backoff_speed_mps: 0.1
+    gate_frame.lookahead_min_m: 1.0      # see drone_frame.lookahead_min_m
+    gate_frame.search_up_mps: 0.2        # see drone_frame.search_up_mps

@@ -88,13 +88,41 @@ def test_slide_enters_fly_through_when_centred_and_the_gate_counts_after_t5():
 
 
 def test_fly_through_corrects_sideways_only_while_the_gate_is_near():
-    s = strategy()
+    s = strategy(lost=LostConfig(lookahead_min_m=0.0))
     s.step(obs(2.0), 0.0)
     s.step(obs(0.75, t=0.1), 0.1)
     cmd = s.step(obs(0.6, y=0.05, t=0.2), 0.2)
     assert cmd.left_mps == pytest.approx(1000 / 6 / 100 * 0.05)
     cmd = s.step(obs(1.6, y=0.3, t=0.3), 0.3)             # a far gate (the next one): no correction
     assert cmd.left_mps == 0.0
+
+
+def test_the_next_gate_seen_during_the_pass_is_kept_not_steered_on_and_flown_to_after_it():
+    s = strategy()                                        # lookahead_min_m 1.0
+    s.step(obs(2.0), 0.0)
+    s.step(obs(0.75, t=0.1), 0.1)
+    s.step(obs(0.6, y=0.05, t=0.2), 0.2)
+    assert s.phase == "fly_through"
+    for t in np.arange(0.3, 4.85, 0.1):                   # the flown marker has left the view
+        s.step(None, float(t))
+    cmd = s.step(obs(1.6, y=0.5, z=-0.2, t=4.9), 4.9)     # the next gate, low and left, 1.6 m ahead
+    assert cmd.left_mps == 0.0 and cmd.yaw_rate_radps == 0.0 and cmd.up_mps == 0.0   # not steered on
+    assert s.upcoming is not None and s.upcoming.position_m[0] == 1.6
+    cmd = s.step(None, 5.25)                              # t5 (5 s) after the pass began: the gate counts
+    assert s.gates_passed == 1 and s.phase == "rotate_to_marker"
+    # the next gate's last view (0.35 s old, within hold_timeout_s) is flown to like any other:
+    # turn left to it and sink toward it, instead of a blind search turn at the wrong height
+    assert cmd.yaw_rate_radps > 0.0 and cmd.up_mps < 0.0 and cmd.forward_mps == 0.0
+
+
+def test_lost_after_a_low_sighting_sinks_by_that_height_then_only_turns():
+    s = strategy(lost=LostConfig(lost_behaviour="search", hold_timeout_s=0.5, search_up_mps=0.2,
+                                 backoff_within_m=0.0))
+    s.step(obs(2.0, y=1.0, z=-0.3, t=0.0), 0.0)           # seen 0.3 m below, to the left; then lost
+    sinking = s.step(None, 0.6)                           # held pose expired at 0.5 s
+    assert sinking.up_mps == pytest.approx(-0.2) and sinking.yaw_rate_radps > 0.0
+    turning = s.step(None, 0.5 + 0.3 / 0.2 + 0.1)         # 0.3 m made up at 0.2 m/s: only the turn
+    assert turning.up_mps == 0.0 and turning.yaw_rate_radps > 0.0
 
 
 def test_done_after_the_last_gate_then_hover():

@@ -129,13 +129,24 @@ class LostConfig:
     # too near; hovering there would wait forever, so back off slowly until it is seen again
     backoff_within_m: float = 0.8
     backoff_speed_mps: float = 0.1
+    # while flying through, a gate farther than this is the next one (the detector is told to
+    # look for it as soon as the pass begins): kept, not steered on, and flown to after the pass.
+    # Without it a low or far-off next marker seen during the pass is out of view once the pass
+    # ends, and the search turn never finds it (yawed.yaml, gate 3 -> 4). 0 = off.
+    lookahead_min_m: float = 1.0
+    # lost: first climb or sink by the height at which the gate was last seen (dead reckoning at
+    # this speed). A marker sits below its gate's centre, so a lower next gate leaves the view
+    # at the bottom as the drone closes in; turning at the wrong height never finds it. 0 = off.
+    search_up_mps: float = 0.2
 
     def validate(self) -> None:
         if not (math.isfinite(self.hold_timeout_s) and self.hold_timeout_s >= 0.0):
             raise ValueError(f"hold_timeout_s must be >= 0, got {self.hold_timeout_s!r}")
         if self.lost_behaviour not in ("hover", "search"):
             raise ValueError(f"lost_behaviour must be 'hover' or 'search', got {self.lost_behaviour!r}")
-        for name in ("backoff_within_m", "backoff_speed_mps"):
+        if not (math.isfinite(self.lookahead_min_m) and 0.0 <= self.lookahead_min_m <= 10.0):
+            raise ValueError(f"lookahead_min_m must be in [0, 10] (0 = off), got {self.lookahead_min_m!r}")
+        for name in ("backoff_within_m", "backoff_speed_mps", "search_up_mps"):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 <= value <= (5.0 if name == "backoff_within_m" else MAX_SPEED_MPS)):
                 raise ValueError(f"{name} must be in [0, {5.0 if name == 'backoff_within_m' else MAX_SPEED_MPS}], "
@@ -146,19 +157,27 @@ class LostConfig:
                              f"got {self.search_yaw_rate_radps!r}")
 
 
-def lost_command(cfg: LostConfig, last: GateObservation | None, prior_direction: float = 1.0) -> VelocityCommand:
+def lost_command(cfg: LostConfig, last: GateObservation | None, prior_direction: float = 1.0,
+                 now_s: float | None = None) -> VelocityCommand:
     """The safe behaviour once the held pose has expired. A search turns toward where the gate
     was last seen, or (no sighting of this gate yet) toward `prior_direction` (+1 left, -1 right:
-    where the track says the next gate lies)."""
+    where the track says the next gate lies); with `now_s`, it first makes up the height
+    difference the last sighting showed (cfg.search_up_mps)."""
+    up = 0.0
+    if last is not None and now_s is not None and cfg.search_up_mps > 0.0:
+        dz = float(last.position_m[2])
+        lost_for_s = now_s - (last.stamp_s + cfg.hold_timeout_s)
+        if lost_for_s < abs(dz) / cfg.search_up_mps:
+            up = math.copysign(cfg.search_up_mps, dz)
     if last is not None and last.distance_m < cfg.backoff_within_m:
-        return VelocityCommand(forward_mps=-cfg.backoff_speed_mps)
+        return VelocityCommand(forward_mps=-cfg.backoff_speed_mps, up_mps=up)
     if cfg.lost_behaviour == "search":
         if last is None:
             direction = 1.0 if prior_direction >= 0.0 else -1.0
         else:
             direction = 1.0 if last.bearing_rad >= 0.0 else -1.0
-        return VelocityCommand(yaw_rate_radps=direction * cfg.search_yaw_rate_radps)
-    return HOVER
+        return VelocityCommand(yaw_rate_radps=direction * cfg.search_yaw_rate_radps, up_mps=up)
+    return VelocityCommand(up_mps=up)
 
 
 def require_positive(name: str, value: float, allow_zero: bool = False) -> None:
@@ -226,6 +245,7 @@ class PhasedStrategy:
     """
     name = "base"
     first_phase = "idle"
+    final_phase = "fly_through"      # the pass itself: flown (mostly) blind, then the gate counts
 
     def __init__(self, lost: LostConfig, gates_total: int = 0) -> None:
         lost.validate()
@@ -237,6 +257,8 @@ class PhasedStrategy:
         self.phase = self.first_phase
         self.phase_since_s = 0.0
         self.last_gate: GateObservation | None = None
+        #: the next gate as seen during the pass of this one (see LostConfig.lookahead_min_m)
+        self.upcoming: GateObservation | None = None
         self._started = False
         #: per gate, the side (+1 left, -1 right) a search turns to before that gate was ever seen
         self.search_directions: tuple[float, ...] = ()
@@ -250,6 +272,7 @@ class PhasedStrategy:
     def reset(self, now_s: float, gates_passed: int = 0) -> None:
         self.gates_passed = int(gates_passed)
         self.last_gate = None
+        self.upcoming = None
         self._started = True
         self._enter("done" if self.done else self.first_phase, now_s)
 
@@ -269,7 +292,9 @@ class PhasedStrategy:
 
     def _gate_passed(self, now_s: float) -> None:
         self.gates_passed += 1
-        self.last_gate = None          # the next gate is a new target: never steer on the old pose
+        # the next gate is a new target: never steer on the old pose; but what was seen of the
+        # next gate during the pass is its pose (held for hold_timeout_s like any other)
+        self.last_gate, self.upcoming = self.upcoming, None
         self._enter("done" if self.done else self.first_phase, now_s)
 
     def _accept(self, gate: GateObservation) -> bool:
@@ -285,6 +310,11 @@ class PhasedStrategy:
     def step(self, gate: GateObservation | None, now_s: float) -> VelocityCommand:
         if not self._started:
             self.reset(now_s, self.gates_passed)
+        if gate is not None and self.phase == self.final_phase and self.lost.lookahead_min_m > 0 \
+                and gate.distance_m > self.lost.lookahead_min_m:
+            if self.upcoming is None or gate.stamp_s > self.upcoming.stamp_s:
+                self.upcoming = gate
+            gate = None
         # an observation older than the one held is stale news (reordered or late): never step back
         if gate is not None and (self.last_gate is None or gate.stamp_s > self.last_gate.stamp_s) \
                 and self._accept(gate):
@@ -297,7 +327,7 @@ class PhasedStrategy:
     def _act(self, gate: GateObservation | None, now_s: float) -> VelocityCommand:
         raise NotImplementedError
 
-    def _lost(self) -> VelocityCommand:
+    def _lost(self, now_s: float | None = None) -> VelocityCommand:
         dirs = self.search_directions
         prior = dirs[self.gates_passed] if self.gates_passed < len(dirs) else 1.0
-        return lost_command(self.lost, self.last_gate, prior)
+        return lost_command(self.lost, self.last_gate, prior, now_s)

@@ -112,7 +112,7 @@ class DroneFrameStrategy(PhasedStrategy):
                                    yaw_rate_radps=yaw)
 
         if gate is None:
-            return self._lost()
+            return self._lost(now_s)
 
         x, y = float(gate.position_m[0]), float(gate.position_m[1])
         sin_yaw = math.sin(gate.yaw_rad)

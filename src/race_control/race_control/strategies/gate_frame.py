@@ -118,7 +118,7 @@ class GateFrameStrategy(PhasedStrategy):
 
         # go_to_pivot
         if gate is None:
-            return self._lost()
+            return self._lost(now_s)
         along_err, lateral_err = self.pivot_errors(gate)
         if abs(lateral_err) <= c.delta2_m and abs(along_err) <= c.pivot_tolerance_m:
             self._enter("fly_at_gate", now_s)
