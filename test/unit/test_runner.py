@@ -70,3 +70,12 @@ def test_gate_order_helpers(params_dir):
     assert expected_ids(shared) is None                 # one id on every gate: the nearest wins
     yawed = load_track(params_dir / "tracks" / "yawed.yaml")
     assert search_directions(yawed)[1:4] == [1, 1, 1]   # the yawed track turns left
+
+
+def test_the_detector_looks_for_the_next_gate_once_the_pass_begins():
+    from race_control.runner import detector_target
+    assert detector_target(0, "drone_frame:approach", 3) == 0
+    assert detector_target(0, "drone_frame:fly_through", 3) == 1
+    assert detector_target(1, "gate_frame:fly_through", 3) == 2
+    assert detector_target(2, "gate_frame:fly_through", 3) == 2     # the last gate: nothing beyond
+    assert detector_target(3, "drone_frame:done", 3) == 2

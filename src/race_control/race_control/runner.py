@@ -363,6 +363,14 @@ def search_directions(track) -> list[int]:
     return out
 
 
+def detector_target(gates_passed: int, phase: str, n_gates: int) -> int:
+    """Index of the gate whose marker the detector looks for: the one being flown, and the
+    next one as soon as the pass of this one begins (`<strategy>:fly_through`), so the next
+    marker is in hand when the pass ends (a low or off-axis one may be out of view by then)."""
+    index = gates_passed + (1 if phase.endswith(":fly_through") else 0)
+    return max(0, min(index, n_gates - 1))
+
+
 def expected_ids(track) -> list[int] | None:
     """Marker ids in flight order when every gate has its own id (then the detector can be told
     which gate is next); None when ids repeat (the paper's single id: nearest gate wins)."""
@@ -493,13 +501,14 @@ def run(args) -> int:
                 at, name = switches.pop(0)
                 ok, reason = monitor.set_parameter("race_controller", "strategy", name)
                 monitor.say(f"switch strategy to {name}: {'ok' if ok else 'rejected: ' + reason}")
-            if ids and monitor.controller_gates != told and monitor.controller_gates < len(ids):
-                told = monitor.controller_gates
-                ok, reason = monitor.set_parameter("gate_detector", "expected_id", ids[told], timeout_s=2.0)
-                monitor.say(f"detector: next gate {told} (id {ids[told]})" + ("" if ok else f" failed: {reason}"))
             with monitor.lock:
                 kinds = {e.get("type") for e in monitor.events}
                 phase = monitor.phases[-1][1] if monitor.phases else ""
+            target = detector_target(monitor.controller_gates, phase, len(ids)) if ids else told
+            if target != told:
+                told = target
+                ok, reason = monitor.set_parameter("gate_detector", "expected_id", ids[told], timeout_s=2.0)
+                monitor.say(f"detector: next gate {told} (id {ids[told]})" + ("" if ok else f" failed: {reason}"))
             if "finished" in kinds or "crash" in kinds:
                 break
             if phase.endswith(":done"):
