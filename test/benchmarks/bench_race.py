@@ -4,7 +4,7 @@
     .venv/bin/python test/benchmarks/bench_race.py --quick    # 2 seeds on three_gates
     ... --tracks three_gates,slalom --seeds 3 --realtime-factor 1.0 --timeout 120
 
-Races run one after another (2 cores), each on its own ROS domain. Per race: gates passed,
+Races run one after another (or `--jobs` at once), each on its own ROS domain. Per race: gates passed,
 collisions, crash, lap time, image-stamp -> cmd_vel latency (p50/p99, sim time, from the
 controller's control_latency_ms). Prints a table with the paper's lap times beside ours
 (strategy 1: 26.5 s, strategy 2: 14.4 s) and checks the goals: >= 95 % of gates passed in
@@ -19,7 +19,9 @@ import os
 import statistics
 import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
@@ -137,6 +139,9 @@ def main(argv=None) -> int:
     p.add_argument("--realtime-factor", type=float, default=1.0)
     p.add_argument("--timeout", type=float, default=120.0, help="sim seconds per race")
     p.add_argument("--out", default=str(REPO / "out" / "bench"))
+    p.add_argument("--jobs", type=int, default=1,
+                   help="races at once, each on its own ROS domain (2 on 2 cores: ~1.15 cores per race, "
+                        "so the sim may fall below real time; latency is then measured under that load)")
     a = p.parse_args(argv)
     tracks = ["three_gates"] if a.quick else a.tracks.split(",")
     seeds = list(range(a.first_seed, a.first_seed + (2 if a.quick else a.seeds)))
@@ -144,22 +149,31 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     name = "race_quick.json" if a.quick else "race.json"
     races: list[dict] = []
-    plan = [(s, t, light, seed) for t in tracks for seed in seeds for light in a.lightings.split(",")
+    # seed-major: a run cut short still covers every track, lighting and strategy evenly
+    plan = [(s, t, light, seed) for seed in seeds for t in tracks for light in a.lightings.split(",")
             for s in a.strategies.split(",")]
     t0 = time.monotonic()
-    for i, (strategy, track, lighting, seed) in enumerate(plan, 1):
+    lock = threading.Lock()
+
+    def one(job: tuple[str, str, str, int]) -> None:
+        strategy, track, lighting, seed = job
         race_out = out / "races" / f"{track}-{strategy}-{lighting}-{seed}"
         r = run_one(strategy, track, lighting, seed, race_out, a.realtime_factor, a.timeout)
-        races.append(r)
-        print(f"[{i}/{len(plan)} {time.monotonic() - t0:6.0f} s] {track} {strategy} {lighting} seed {seed}: "
-              f"{r['result']} {r['gates_passed']}/{r['gates_total']} coll {r['collisions']} lap {r['lap_time_s']} "
-              f"lat p50 {r['latency_p50_ms']} p99 {r['latency_p99_ms']} rtf {r['achieved_rtf']}", flush=True)
-        rows = summarise(races)
-        doc = {"config": {"tracks": tracks, "seeds": seeds, "realtime_factor": a.realtime_factor,
-                          "timeout_s": a.timeout, "planned": len(plan), "done": len(races),
-                          "cpu_count": os.cpu_count()},
-               "summary": rows, "goals": goals(rows), "races": races}
-        (out / name).write_text(json.dumps(doc, indent=2) + "\n")
+        with lock:
+            races.append(r)
+            print(f"[{len(races)}/{len(plan)} {time.monotonic() - t0:6.0f} s] {track} {strategy} {lighting} seed {seed}: "
+                  f"{r['result']} {r['gates_passed']}/{r['gates_total']} coll {r['collisions']} lap {r['lap_time_s']} "
+                  f"lat p50 {r['latency_p50_ms']} p99 {r['latency_p99_ms']} rtf {r['achieved_rtf']}", flush=True)
+            rows = summarise(races)
+            doc = {"config": {"tracks": tracks, "seeds": seeds, "realtime_factor": a.realtime_factor,
+                              "timeout_s": a.timeout, "planned": len(plan), "done": len(races),
+                              "jobs": a.jobs, "cpu_count": os.cpu_count()},
+                   "summary": rows, "goals": goals(rows), "races": races}
+            (out / name).write_text(json.dumps(doc, indent=2) + "\n")
+
+    with ThreadPoolExecutor(max_workers=max(1, a.jobs)) as pool:
+        for f in [pool.submit(one, job) for job in plan]:
+            f.result()
     rows = summarise(races)
     print()
     print_table(rows)
