@@ -9,16 +9,17 @@ transient local, depth 100) and /clock out. Services takeoff, land, emergency (T
 Time: this node is the clock. A wall-clock timer advances sim time at real_time_factor (a late
 tick catches up at most max_step_wall_s, so an overloaded machine slows the sim down instead
 of making it jump) and publishes /clock; every message is stamped with sim time, and every other node runs
-with use_sim_time=true. The node itself does not use sim time. A tick steps to each frame's
-release time, publishes /clock at that instant and then the frame, so an image goes out when
-the clock shows its stamp; frames captured during the tick are rendered after that, off the
-release path (SimWorld.render_pending).
+with use_sim_time=true. The node itself does not use sim time. The loop (its own thread)
+wakes every 1/clock_rate_hz and exactly at each frame's release time, steps there, publishes
+/clock at that instant and then the frame, so an image goes out when the clock shows its
+stamp; frames captured during the tick are rendered after that, off the release path
+(SimWorld.render_pending).
 
 `takeoff` and `land` answer like the SDK's `ok`: once the drone is at height / on the floor
 (success=false at once when the drone refuses, e.g. takeoff while flying). `emergency` answers
-at once. They are coroutines awaiting a future the tick resolves, so one thread runs the whole
-node: rclpy's MultiThreadedExecutor spent half of this process's CPU polling its futures, which
-left the sim below real time on two cores.
+at once. They are coroutines awaiting a future the loop resolves, so one executor thread serves
+every callback: rclpy's MultiThreadedExecutor spent half of this process's CPU polling its
+futures, which left the sim below real time on two cores.
 
 Parameters: params/tello_sim.yaml. Only real_time_factor can change at runtime.
 """
@@ -32,7 +33,6 @@ import time
 from dataclasses import fields
 
 import rclpy
-from rclpy.clock import Clock as RosClock, ClockType
 from geometry_msgs.msg import PoseStamped, Twist
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -128,9 +128,16 @@ class TelloSimNode(Node):
         self._next_truth_t = 0.0
         self.publish_ms: list[float] = []       # bgr_image_msg + publish, for the log
         self._last_stats = time.monotonic()
-        # a steady-clock timer: this node is the clock, so even with use_sim_time=true set on it
-        # by mistake it must not wait for its own /clock
-        self.create_timer(1.0 / clock_rate_hz, self._tick, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        # the loop runs in its own thread on the steady clock (this node is the clock, so it must
+        # never wait for its own /clock): it wakes every 1/clock_rate_hz and also exactly when the
+        # next frame is due, so a frame is not held back until the next clock tick (up to 10 ms at
+        # 100 Hz: a latency a real driver, which publishes on decode, does not have). Callbacks
+        # (cmd_vel, services, parameters) run in the executor and share self._lock with it.
+        self._clock_period_s = 1.0 / clock_rate_hz
+        self._wake_executor = self.create_guard_condition(lambda: None)
+        self._stop_loop = threading.Event()
+        self._loop_thread = threading.Thread(target=self._loop, name="tello_sim_loop", daemon=True)
+        self._loop_thread.start()
         track = self.world.track
         self.get_logger().info(
             f"tello_sim: track {track.name} ({len(track.gates)} gates, {track.source}), "
@@ -215,6 +222,33 @@ class TelloSimNode(Node):
         return SetParametersResult(successful=True)
 
     # --- the loop ------------------------------------------------------------------------------
+    def _loop(self) -> None:
+        next_tick = time.monotonic()
+        while not self._stop_loop.is_set():
+            with self._lock:
+                release_wall = self._wall0 + (self.world.next_release_t() - self._sim0) / self._rtf
+            now = time.monotonic()
+            if next_tick + self._clock_period_s < now:
+                next_tick = now                    # far behind (overloaded): no burst of ticks
+            wake = min(next_tick, release_wall)
+            if wake > now and self._stop_loop.wait(wake - now):
+                break
+            if wake == next_tick:
+                next_tick += self._clock_period_s
+            try:
+                self._tick()
+            except Exception as exc:  # noqa: BLE001 - the context is going away under us
+                if self._stop_loop.is_set() or not rclpy.ok(context=self.context):
+                    break
+                self.get_logger().error(f"sim loop: {exc!r}")
+                raise
+
+    def destroy_node(self) -> None:
+        self._stop_loop.set()
+        if self._loop_thread.is_alive() and threading.current_thread() is not self._loop_thread:
+            self._loop_thread.join(timeout=2.0)
+        super().destroy_node()
+
     def _tick(self) -> None:
         # a late tick catches up at most max_step_wall_s of wall time; beyond that the sim
         # falls behind (runs slower) instead of jumping
@@ -227,14 +261,17 @@ class TelloSimNode(Node):
                 self._wall0, self._sim0 = time.monotonic(), target
             if target <= self.world.t:
                 return
-            # step to each frame's release, so it goes out while /clock shows its stamp
-            while (release := self.world.next_release_t()) <= target:
+            # step to each frame's release, so it goes out while /clock shows its stamp (a wake-up
+            # at the release time may read the clock a hair before it)
+            while (release := self.world.next_release_t()) <= target + 1e-4 * self._rtf:
                 self.world.step(max(0.0, release - self.world.t))
                 self._publish_now(self.world.t)
-            self.world.step(target - self.world.t)
-            self._publish_now(self.world.t)
+            if target > self.world.t:
+                self.world.step(target - self.world.t)
+                self._publish_now(self.world.t)
             now, state = self.world.t, self.world.state
-            self._resolve_waiters()
+            if self._resolve_waiters():
+                self._wake_executor.trigger()      # a service coroutine can answer now
             # frames captured in this tick: rendered now, ~0.1 s before they are due
             self.world.render_pending()
         if now >= self._next_truth_t:
@@ -256,18 +293,23 @@ class TelloSimNode(Node):
             self._events_pub.publish(String(data=json.dumps(event)))
             self.get_logger().info(f"race event: {json.dumps(event)}")
 
-    def _resolve_waiters(self) -> None:
+    def _resolve_waiters(self) -> bool:
+        """Resolve the service futures whose wait is over; True when any was."""
         pending = []
+        resolved = False
         for predicate, deadline, wall_deadline, future in self._waiters:
             if future.done():
                 continue
             if predicate():
                 future.set_result(True)
+                resolved = True
             elif self.world.t >= deadline or time.monotonic() >= wall_deadline:
                 future.set_result(False)
+                resolved = True
             else:
                 pending.append((predicate, deadline, wall_deadline, future))
         self._waiters = pending
+        return resolved
 
     def _publish_frame(self, frame) -> None:
         if frame.image is None:
