@@ -115,3 +115,24 @@ def test_same_seed_same_flight(world_parts):
 def test_bad_sim_config_is_rejected(bad, field):
     with pytest.raises(ValueError, match=field):
         SimConfig(**bad)
+
+
+def test_next_release_time_and_rendering_off_the_release_path(world_parts):
+    world = SimWorld(*world_parts, SimConfig(image_rate_hz=30.0, image_latency_s=0.1))
+    assert world.next_release_t() == pytest.approx(0.1)        # frame 0: captured at 0, due at 0.1
+    world.step(0.05)
+    (frame,) = list(world._frames_in_flight)[:1]
+    assert not frame.rendered                                  # captured, not rendered yet
+    world.render_pending()
+    assert all(f.rendered for f in world._frames_in_flight)
+    world.step(0.1 - world.t)                                  # step exactly to the release time
+    frames = world.pop_frames()
+    assert [f.stamp_s for f in frames] == [pytest.approx(0.1)] and frames[0].image.shape == (720, 960, 3)
+    assert world.next_release_t() == pytest.approx(0.1 + 1 / 30)
+
+
+def test_a_frame_never_rendered_ahead_renders_when_used(world_parts):
+    world = SimWorld(*world_parts, SimConfig(image_latency_s=0.0))
+    world.step(0.01)
+    (frame,) = world.pop_frames()
+    assert not frame.rendered and frame.image is not None and frame.rendered
