@@ -1,10 +1,12 @@
 """The tello_sim node as a process over real DDS: takeoff, forward flight, images at the
 configured rate (measured in sim time from the stamps), camera_info with the image's stamp,
-ground truth moving as commanded, race_events, NaN commands survived, bad parameters rejected."""
+ground truth moving as commanded, race_events, NaN commands survived, bad parameters rejected,
+a clean exit on Ctrl-C."""
 from __future__ import annotations
 
 import json
 import math
+import signal
 import time
 
 import pytest
@@ -111,6 +113,11 @@ def test_sim_node_takeoff_fly_forward_images_and_truth(ros_env, processes, probe
         probe.wait_for(lambda: probe.latest(f"{NS}/ground_truth").pose.position.z < 0.05, 5.0)
     assert probe.wait_for(lambda: any(e["type"] == "landed" for e in events(probe)), 10.0)
     assert not probe.call(Trigger, f"{NS}/land").success, "landing a landed drone is refused"
+
+    # Ctrl-C: the loop thread stops and the node is torn down cleanly
+    proc.send_signal(signal.SIGINT)
+    assert proc.stop(timeout_s=10.0) == 0
+    assert "Traceback" not in proc.log_text(), proc.log_text()[-2000:]
 
 
 @pytest.mark.parametrize("params, reason", [

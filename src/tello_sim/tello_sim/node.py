@@ -134,7 +134,7 @@ class TelloSimNode(Node):
         # 100 Hz: a latency a real driver, which publishes on decode, does not have). Callbacks
         # (cmd_vel, services, parameters) run in the executor and share self._lock with it.
         self._clock_period_s = 1.0 / clock_rate_hz
-        self._wake_executor = self.create_guard_condition(lambda: None)
+        self._services_wake = self.create_guard_condition(lambda: None)   # (Node has its own _wake_executor)
         self._stop_loop = threading.Event()
         self._loop_thread = threading.Thread(target=self._loop, name="tello_sim_loop", daemon=True)
         self._loop_thread.start()
@@ -271,7 +271,7 @@ class TelloSimNode(Node):
                 self._publish_now(self.world.t)
             now, state = self.world.t, self.world.state
             if self._resolve_waiters():
-                self._wake_executor.trigger()      # a service coroutine can answer now
+                self._services_wake.trigger()      # a service coroutine can answer now
             # frames captured in this tick: rendered now, ~0.1 s before they are due
             self.world.render_pending()
         if now >= self._next_truth_t:
