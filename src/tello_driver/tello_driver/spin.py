@@ -19,7 +19,9 @@ EXIT_INVALID_PARAMETERS = 2
 def spin_node(make_node: Callable[[], N], logger_name: str, config_error: type[Exception],
               args: list[str] | None = None,
               make_executor: Callable[[], Executor] = SingleThreadedExecutor,
-              before_destroy: Callable[[N], None] | None = None) -> int:
+              before_destroy: Callable[[N], None] | None = None,
+              spin: Callable[[N, Executor], None] | None = None) -> int:
+    """`spin(node, executor)` replaces `executor.spin()` for a node that runs its own loop."""
     rclpy.init(args=args)
     node: N | None = None
     executor: Executor | None = None
@@ -28,7 +30,10 @@ def spin_node(make_node: Callable[[], N], logger_name: str, config_error: type[E
         node = make_node()
         executor = make_executor()
         executor.add_node(node)
-        executor.spin()
+        if spin is None:
+            executor.spin()
+        else:
+            spin(node, executor)
     except config_error as exc:
         rclpy.logging.get_logger(logger_name).fatal(f"invalid parameters: {exc}")
         code = EXIT_INVALID_PARAMETERS

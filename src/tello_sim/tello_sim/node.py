@@ -6,19 +6,19 @@ warning); image_raw + camera_info (sensor data, same stamp: capture + image_late
 ground_truth (PoseStamped in `world`, reliable), race_events (String JSON, reliable +
 transient local, depth 100) and /clock out. Services takeoff, land, emergency (Trigger).
 
-Time: this node is the clock. A wall-clock timer advances sim time at real_time_factor (a late
-tick catches up at most max_step_wall_s, so an overloaded machine slows the sim down instead
-of making it jump) and publishes /clock; every message is stamped with sim time, and every other node runs
-with use_sim_time=true. The node itself does not use sim time. The loop (its own thread)
-wakes every 1/clock_rate_hz and exactly at each frame's release time, steps there, publishes
-/clock at that instant and then the frame, so an image goes out when the clock shows its
-stamp; frames captured during the tick are rendered after that, off the release path
-(SimWorld.render_pending).
+Time: this node is the clock. Its loop (TelloSimNode.run, on the steady clock) advances sim
+time at real_time_factor (a late tick catches up at most max_step_wall_s, so an overloaded
+machine slows the sim down instead of making it jump) and publishes /clock; every message is
+stamped with sim time, and every other node runs with use_sim_time=true. The node itself does
+not use sim time. The loop ticks every 1/clock_rate_hz and exactly at each frame's release
+time, steps there, publishes /clock at that instant and then the frame, so an image goes out
+when the clock shows its stamp; frames captured during the tick are rendered after that, off
+the release path (SimWorld.render_pending). Between ticks it spins the executor.
 
 `takeoff` and `land` answer like the SDK's `ok`: once the drone is at height / on the floor
 (success=false at once when the drone refuses, e.g. takeoff while flying). `emergency` answers
-at once. They are coroutines awaiting a future the loop resolves, so one executor thread serves
-every callback: rclpy's MultiThreadedExecutor spent half of this process's CPU polling its
+at once. They are coroutines awaiting a future the loop resolves, so one thread runs the
+whole node: rclpy's MultiThreadedExecutor spent half of this process's CPU polling its
 futures, which left the sim below real time on two cores.
 
 Parameters: params/tello_sim.yaml. Only real_time_factor can change at runtime.
@@ -128,16 +128,14 @@ class TelloSimNode(Node):
         self._next_truth_t = 0.0
         self.publish_ms: list[float] = []       # bgr_image_msg + publish, for the log
         self._last_stats = time.monotonic()
-        # the loop runs in its own thread on the steady clock (this node is the clock, so it must
-        # never wait for its own /clock): it wakes every 1/clock_rate_hz and also exactly when the
-        # next frame is due, so a frame is not held back until the next clock tick (up to 10 ms at
-        # 100 Hz: a latency a real driver, which publishes on decode, does not have). Callbacks
-        # (cmd_vel, services, parameters) run in the executor and share self._lock with it.
+        # the loop (run(), on the steady clock: this node is the clock, so it must never wait for
+        # its own /clock) ticks every 1/clock_rate_hz and also exactly when the next frame is due,
+        # so a frame is not held back until the next tick (up to 10 ms at 100 Hz: a latency a
+        # real driver, which publishes on decode, does not have). Between ticks it spins the
+        # executor, in the same thread: a second thread would wait for the GIL (5 ms switch
+        # interval) whenever the executor holds it, and under load that cost more than it saved.
         self._clock_period_s = 1.0 / clock_rate_hz
-        self._services_wake = self.create_guard_condition(lambda: None)   # (Node has its own _wake_executor)
-        self._stop_loop = threading.Event()
-        self._loop_thread = threading.Thread(target=self._loop, name="tello_sim_loop", daemon=True)
-        self._loop_thread.start()
+        self._next_tick = time.monotonic()
         track = self.world.track
         self.get_logger().info(
             f"tello_sim: track {track.name} ({len(track.gates)} gates, {track.source}), "
@@ -222,32 +220,22 @@ class TelloSimNode(Node):
         return SetParametersResult(successful=True)
 
     # --- the loop ------------------------------------------------------------------------------
-    def _loop(self) -> None:
-        next_tick = time.monotonic()
-        while not self._stop_loop.is_set():
+    def run(self, executor) -> None:
+        """Spin `executor` (callbacks) and tick the sim on time, in this one thread."""
+        while rclpy.ok(context=self.context):
             with self._lock:
                 release_wall = self._wall0 + (self.world.next_release_t() - self._sim0) / self._rtf
             now = time.monotonic()
-            if next_tick + self._clock_period_s < now:
-                next_tick = now                    # far behind (overloaded): no burst of ticks
-            wake = min(next_tick, release_wall)
-            if wake > now and self._stop_loop.wait(wake - now):
-                break
-            if wake == next_tick:
-                next_tick += self._clock_period_s
-            try:
-                self._tick()
-            except Exception as exc:  # noqa: BLE001 - the context is going away under us
-                if self._stop_loop.is_set() or not rclpy.ok(context=self.context):
-                    break
-                self.get_logger().error(f"sim loop: {exc!r}")
-                raise
-
-    def destroy_node(self) -> None:
-        self._stop_loop.set()
-        if self._loop_thread.is_alive() and threading.current_thread() is not self._loop_thread:
-            self._loop_thread.join(timeout=2.0)
-        super().destroy_node()
+            if self._next_tick + self._clock_period_s < now:
+                self._next_tick = now                  # far behind (overloaded): no burst of ticks
+            wake = min(self._next_tick, release_wall)
+            if wake > now:
+                executor.spin_once(timeout_sec=wake - now)
+                if time.monotonic() < wake:
+                    continue                           # a callback ran; not time yet
+            if wake == self._next_tick:
+                self._next_tick += self._clock_period_s
+            self._tick()
 
     def _tick(self) -> None:
         # a late tick catches up at most max_step_wall_s of wall time; beyond that the sim
@@ -270,8 +258,7 @@ class TelloSimNode(Node):
                 self.world.step(target - self.world.t)
                 self._publish_now(self.world.t)
             now, state = self.world.t, self.world.state
-            if self._resolve_waiters():
-                self._services_wake.trigger()      # a service coroutine can answer now
+            self._resolve_waiters()
             # frames captured in this tick: rendered now, ~0.1 s before they are due
             self.world.render_pending()
         if now >= self._next_truth_t:
@@ -383,7 +370,7 @@ def main(args=None) -> int:
     # 2 MB images need a larger Fast DDS shared-memory segment on the writer's side, as in the
     # driver (tello_driver.dds); without it most best-effort frames are lost between processes.
     apply_large_image_profile()
-    return spin_node(TelloSimNode, "tello_sim", ConfigError, args)
+    return spin_node(TelloSimNode, "tello_sim", ConfigError, args, spin=lambda node, executor: node.run(executor))
 
 
 if __name__ == "__main__":
