@@ -229,10 +229,11 @@ class TelloSimNode(Node):
             if self._next_tick + self._clock_period_s < now:
                 self._next_tick = now                  # far behind (overloaded): no burst of ticks
             wake = min(self._next_tick, release_wall)
-            if wake > now:
-                executor.spin_once(timeout_sec=wake - now)
-                if time.monotonic() < wake:
-                    continue                           # a callback ran; not time yet
+            # always give the callbacks a turn, also when the sim is behind (a tick longer than
+            # the clock period would otherwise starve cmd_vel: the drone flies on stale commands)
+            executor.spin_once(timeout_sec=max(0.0, wake - now))
+            if time.monotonic() < wake:
+                continue                               # a callback ran; not time yet
             if wake == self._next_tick:
                 self._next_tick += self._clock_period_s
             self._tick()
