@@ -8,6 +8,7 @@
     marker_offset_m: [0.19, -0.19]   # marker centre from gate centre, [+right, +up] as seen approaching
     selection: nearest               # nearest (the paper) | expected_id (runtime-changeable)
     expected_id: -1                  # marker id of the gate to report when selection = expected_id
+    lookahead_id: -1                 # reported instead while expected_id is not in view (-1: none); the runner sets the next gate during a pass
     track: ""                        # optional params/tracks file: per-id geometry + dictionary; other ids ignored
     camera_file: ""                  # fallback intrinsics when camera_info is missing/zero ("" = params/camera/tello_960x720.yaml)
     # speed and accuracy levers (test/benchmarks/bench_perception.py measures them)

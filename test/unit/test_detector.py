@@ -264,3 +264,16 @@ def test_direct_tracking_skips_the_window_search_and_keeps_the_pose(single, monk
     # the first frame is a full search (which re-reads its hit in a window); after that the
     # tracked detector found the marker from its prediction alone, the other searched each frame
     assert windows.count(tracked) <= 1 and windows.count(searched) >= 9
+
+
+def test_the_lookahead_gate_is_reported_only_while_the_expected_one_is_not_in_view():
+    from gate_perception.detector import GateDetection, select_gate
+
+    def gate(marker_id, distance):
+        return GateDetection(marker_id, np.zeros((4, 2)), np.array([0.0, 0.0, distance]), np.eye(3),
+                             np.array([0.0, 0.0, distance]), 0.0)
+    flown, nxt = gate(1, 0.7), gate(2, 1.8)
+    assert select_gate([flown, nxt], "expected_id", 1, lookahead_id=2) is flown
+    assert select_gate([nxt], "expected_id", 1, lookahead_id=2) is nxt
+    assert select_gate([nxt], "expected_id", 1) is None
+    assert select_gate([gate(3, 1.0)], "expected_id", 1, lookahead_id=2) is None

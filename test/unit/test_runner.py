@@ -74,8 +74,8 @@ def test_gate_order_helpers(params_dir):
 
 def test_the_detector_looks_for_the_next_gate_once_the_pass_begins():
     from race_control.runner import detector_target
-    assert detector_target(0, "drone_frame:approach", 3) == 0
-    assert detector_target(0, "drone_frame:fly_through", 3) == 1
-    assert detector_target(1, "gate_frame:fly_through", 3) == 2
-    assert detector_target(2, "gate_frame:fly_through", 3) == 2     # the last gate: nothing beyond
-    assert detector_target(3, "drone_frame:done", 3) == 2
+    assert detector_target(0, "drone_frame:approach", 3) == (0, -1)
+    assert detector_target(0, "drone_frame:fly_through", 3) == (0, 1)   # the flown gate first, then the next
+    assert detector_target(1, "gate_frame:fly_through", 3) == (1, 2)
+    assert detector_target(2, "gate_frame:fly_through", 3) == (2, -1)   # the last gate: nothing beyond
+    assert detector_target(3, "drone_frame:done", 3) == (2, -1)

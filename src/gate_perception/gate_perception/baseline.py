@@ -47,6 +47,6 @@ class BaselineDetector:
             gates.append(GateDetection(marker_id=marker_id, corners_px=c, position_m=t + r @ geo.centre_in_marker_frame(),
                                        rotation=r, marker_position_m=t, reprojection_error_px=float("nan")))
         gates.sort(key=lambda g: g.distance_m)
-        chosen = select_gate(gates, self.config.selection, self.config.expected_id)
+        chosen = select_gate(gates, self.config.selection, self.config.expected_id, self.config.lookahead_id)
         return DetectionResult(gates=tuple(gates), chosen=chosen,
                                detect_ms=(time.perf_counter() - start) * 1e3, mode="full")

@@ -85,6 +85,7 @@ class DetectorConfig:
     only_known_ids: bool = False
     selection: str = "nearest"          # "nearest" (the paper) or "expected_id"
     expected_id: int = -1
+    lookahead_id: int = -1              # expected_id mode: reported when expected_id is not in view (-1: none)
     # --- speed levers (see the module docstring; the benchmark measures each) ---
     tracking: bool = True
     #: tracked markers refined from the prediction and identified by their bits, no search
@@ -272,10 +273,18 @@ def gate_from_marker(marker_id: int, corners_px: np.ndarray, geometry: GateGeome
                          position_m=centre, rotation=r, marker_position_m=t, reprojection_error_px=err)
 
 
-def select_gate(gates: Sequence[GateDetection], selection: str, expected_id: int) -> GateDetection | None:
+def select_gate(gates: Sequence[GateDetection], selection: str, expected_id: int,
+                lookahead_id: int = -1) -> GateDetection | None:
     """`nearest`: the gate centre closest to the camera (what the paper meant to do: its code
-    let the last marker win). `expected_id`: the nearest gate carrying that id, else none."""
-    pool = list(gates) if selection == "nearest" else [g for g in gates if g.marker_id == expected_id]
+    let the last marker win). `expected_id`: the nearest gate carrying that id; when none does,
+    the nearest carrying `lookahead_id` (>= 0: the next gate, set while the expected one is
+    being passed), else none."""
+    if selection == "nearest":
+        pool = list(gates)
+    else:
+        pool = [g for g in gates if g.marker_id == expected_id]
+        if not pool and lookahead_id >= 0:
+            pool = [g for g in gates if g.marker_id == lookahead_id]
     return min(pool, key=lambda g: g.distance_m) if pool else None
 
 
@@ -316,9 +325,9 @@ class GateDetector:
         self.camera_matrix = k
         self.distortion = np.asarray(distortion, dtype=np.float64).reshape(-1)
 
-    def set_selection(self, selection: str, expected_id: int) -> None:
+    def set_selection(self, selection: str, expected_id: int, lookahead_id: int = -1) -> None:
         from dataclasses import replace
-        cfg = replace(self.config, selection=selection, expected_id=expected_id)
+        cfg = replace(self.config, selection=selection, expected_id=expected_id, lookahead_id=lookahead_id)
         cfg.validate()
         self.config = cfg
 
@@ -382,7 +391,7 @@ class GateDetector:
                 gates.append(g)
         gates.sort(key=lambda g: g.distance_m)
         self._update_tracks(markers)
-        chosen = select_gate(gates, cfg.selection, cfg.expected_id)
+        chosen = select_gate(gates, cfg.selection, cfg.expected_id, cfg.lookahead_id)
         return DetectionResult(gates=tuple(gates), chosen=chosen,
                                detect_ms=(time.perf_counter() - start) * 1e3, mode=mode)
 

@@ -4,7 +4,9 @@ Wiring only; the detector is gate_perception.detector. Parameters (params/gate_d
 dictionary, marker_size_m, marker_offset_m, selection (nearest | expected_id), expected_id,
 track (a params/tracks file: per-id marker geometry and the dictionary, other ids ignored),
 camera_file (fallback intrinsics when camera_info is missing or all zero), and the speed levers
-of DetectorConfig. selection and expected_id can be changed at runtime; the rest is read-only.
+of DetectorConfig. selection, expected_id and lookahead_id (the gate reported while the expected
+one is out of view: the runner sets it during a pass) can be changed at runtime; the rest is
+read-only.
 """
 from __future__ import annotations
 
@@ -31,7 +33,7 @@ from .detector import SELECTIONS, ConfigError, DetectionResult, DetectorConfig, 
 from .track_geometry import geometry_from_track
 from .image import ImageError, image_from_fields
 
-RUNTIME_PARAMS = ("selection", "expected_id")
+RUNTIME_PARAMS = ("selection", "expected_id", "lookahead_id")
 
 
 def _pose(gate: GateDetection) -> Pose:
@@ -54,6 +56,7 @@ class GateDetectorNode(Node):
         p("marker_offset_m", [0.19, -0.19])
         p("selection", "nearest")
         p("expected_id", -1)
+        p("lookahead_id", -1)
         p("track", "")
         p("camera_file", "")
         p("tracking", True)
@@ -112,7 +115,7 @@ class GateDetectorNode(Node):
             dictionary=dictionary,
             geometry=GateGeometry(g("marker_size_m", float), (float(offset[0]), float(offset[1]))),
             geometry_by_id=by_id, only_known_ids=bool(by_id),
-            selection=g("selection", str), expected_id=g("expected_id", int),
+            selection=g("selection", str), expected_id=g("expected_id", int), lookahead_id=g("lookahead_id", int),
             tracking=g("tracking", bool), search_scale=g("search_scale", float),
             search_subsample=g("search_subsample", bool),
             rescan_period=g("rescan_period", int), roi_margin=g("roi_margin", float),
@@ -124,21 +127,21 @@ class GateDetectorNode(Node):
         return cfg
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        selection, expected_id = self.config.selection, self.config.expected_id
+        values = {"selection": self.config.selection, "expected_id": self.config.expected_id,
+                  "lookahead_id": self.config.lookahead_id}
         for param in params:
             if param.name not in RUNTIME_PARAMS:
                 return SetParametersResult(successful=False,
                                            reason=f"{param.name} is read-only at runtime (restart the node); "
                                                   f"changeable: {', '.join(RUNTIME_PARAMS)}")
-            if param.name == "selection":
-                selection = param.value
-            else:
-                expected_id = param.value
-        if selection not in SELECTIONS or not isinstance(expected_id, int):
+            values[param.name] = param.value
+        selection, expected_id, lookahead_id = values["selection"], values["expected_id"], values["lookahead_id"]
+        if selection not in SELECTIONS or not isinstance(expected_id, int) or not isinstance(lookahead_id, int) \
+                or isinstance(expected_id, bool) or isinstance(lookahead_id, bool):
             return SetParametersResult(successful=False, reason=f"selection must be one of {', '.join(SELECTIONS)} "
-                                                                "and expected_id an integer")
+                                                                "and expected_id, lookahead_id integers")
         try:
-            self._detector.set_selection(selection, expected_id)
+            self._detector.set_selection(selection, expected_id, lookahead_id)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.config = self._detector.config

@@ -71,7 +71,7 @@ def fly_offline(track_file: str, strategy: str, params: Mapping[str, Any] | None
                             calib.camera_matrix, calib.distortion)
     s = make_strategy(strategy, values, gates_total=len(track.gates))
     s.search_directions = tuple(search_directions(track))
-    told = 0
+    told = (0, -1)
     out = OfflineResult(gates_total=len(track.gates))
     wall0 = time.monotonic()
     world.takeoff()
@@ -95,7 +95,7 @@ def fly_offline(track_file: str, strategy: str, params: Mapping[str, Any] | None
         target = detector_target(s.gates_passed, f"{s.name}:{s.phase}", len(ids)) if ids else told
         if target != told:
             told = target
-            detector.set_selection("expected_id", ids[told])
+            detector.set_selection("expected_id", ids[told[0]], ids[told[1]] if told[1] >= 0 else -1)
         world.set_rc(twist_to_rc(cmd.forward_mps, cmd.left_mps, cmd.up_mps, cmd.yaw_rate_radps))
         world.step(dt)
         p = world.state.position

@@ -363,12 +363,14 @@ def search_directions(track) -> list[int]:
     return out
 
 
-def detector_target(gates_passed: int, phase: str, n_gates: int) -> int:
-    """Index of the gate whose marker the detector looks for: the one being flown, and the
-    next one as soon as the pass of this one begins (`<strategy>:fly_through`), so the next
-    marker is in hand when the pass ends (a low or off-axis one may be out of view by then)."""
-    index = gates_passed + (1 if phase.endswith(":fly_through") else 0)
-    return max(0, min(index, n_gates - 1))
+def detector_target(gates_passed: int, phase: str, n_gates: int) -> tuple[int, int]:
+    """(expected, lookahead) gate indices for the detector: the gate being flown, and during its
+    pass (`<strategy>:fly_through`) the next one, reported only while the flown marker is out of
+    view (so the pass keeps its close-range correction). The next marker is then in hand when
+    the pass ends (a low or off-axis one may be out of view by then); -1: no lookahead."""
+    expected = max(0, min(gates_passed, n_gates - 1))
+    ahead = expected + 1 if phase.endswith(":fly_through") and expected + 1 < n_gates else -1
+    return expected, ahead
 
 
 def expected_ids(track) -> list[int] | None:
@@ -490,7 +492,7 @@ def run(args) -> int:
         monitor.say(f"start: {msg}")
         switches = sorted(args.switch_strategy_at)
         ids = expected_ids(track) if args.gate_order else None
-        told = 0
+        told = (0, -1)
         wall_limit = args.timeout / (args.realtime_factor if sim else 1.0) * 3.0 + 60.0
         wall_start = time.monotonic()
         while True:
@@ -506,9 +508,15 @@ def run(args) -> int:
                 phase = monitor.phases[-1][1] if monitor.phases else ""
             target = detector_target(monitor.controller_gates, phase, len(ids)) if ids else told
             if target != told:
+                # the new expected gate first: between the two calls both name the next gate
+                for k, name in ((0, "expected_id"), (1, "lookahead_id")):
+                    if target[k] != told[k]:
+                        value = ids[target[k]] if target[k] >= 0 else -1
+                        ok, reason = monitor.set_parameter("gate_detector", name, value, timeout_s=2.0)
+                        if k == 0 or not ok:
+                            monitor.say(f"detector: {'next gate' if k == 0 else 'lookahead'} {target[k]} "
+                                        f"(id {value})" + ("" if ok else f" failed: {reason}"))
                 told = target
-                ok, reason = monitor.set_parameter("gate_detector", "expected_id", ids[told], timeout_s=2.0)
-                monitor.say(f"detector: next gate {told} (id {ids[told]})" + ("" if ok else f" failed: {reason}"))
             if "finished" in kinds or "crash" in kinds:
                 break
             if phase.endswith(":done"):
