@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 MIN_CONTRAST = 20.0      # grey levels between the border's black and the white modules
+_UNIT_SQUARE = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float32)   # TL TR BR BL
 
 
 @lru_cache(maxsize=8)
@@ -43,9 +44,8 @@ def marker_bits_match(gray: np.ndarray, origin: np.ndarray, corners: np.ndarray,
     n = int(expected_bits.shape[0])
     modules = n + 2
     pts, border = _samples(modules)
-    unit = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float32)
     quad = (np.asarray(corners, dtype=np.float64).reshape(4, 2) - origin).astype(np.float32)
-    h = cv2.getPerspectiveTransform(unit, quad)
+    h = cv2.getPerspectiveTransform(_UNIT_SQUARE, quad)
     img_pts = cv2.perspectiveTransform(pts, h).reshape(1, -1, 2)
     values = cv2.remap(gray, img_pts, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     cells = values.reshape(modules, modules, 9).sum(axis=2, dtype=np.float32) / 9.0

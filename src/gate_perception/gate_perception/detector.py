@@ -39,7 +39,7 @@ import numpy as np
 
 from .bits import marker_bits_match
 from .image import GrayView
-from .refine import refine_corners_by_edges
+from .refine import edge_reach_px, refine_corners_by_edges
 
 SELECTIONS = ("nearest", "expected_id")
 CORNER_SIGMA_PX = 0.04      # corner noise assumed when weighing the two IPPE solutions
@@ -508,7 +508,8 @@ class GateDetector:
         lo_x, lo_y, hi_x, hi_y = min(xs), min(ys), max(xs), max(ys)
         side = max(hi_x - lo_x, hi_y - lo_y)
         module = side / self._modules
-        pad = int(math.ceil(min(6.0, max(1.5, 0.5 * module)))) + 3
+        reach = edge_reach_px(module)
+        pad = int(math.ceil(reach)) + 3
         if side < 3 * self._modules or lo_x < pad or lo_y < pad or hi_x > w - 1 - pad or hi_y > h - 1 - pad:
             return None      # tiny, or at the image border: leave it to the search
         x0, y0 = int(lo_x) - pad, int(lo_y) - pad
@@ -523,7 +524,6 @@ class GateDetector:
         # the edge fit reads the edge within +-reach of the predicted side; a prediction off by
         # a third of that cuts the edge's profile and biases the fit toward the prediction, so
         # fit again from the first result, which must then have settled
-        reach = min(6.0, max(1.5, 0.5 * module))
         if float(np.abs(corners - predicted).max()) > reach / 3.0:
             again = refine(corners)
             if again is None or float(np.abs(again - corners).max()) > reach / 3.0:

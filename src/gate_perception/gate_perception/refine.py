@@ -23,6 +23,12 @@ import numpy as np
 STEP_PX = 0.25        # finest sampling step across the edge
 MAX_OFFSETS = 24      # samples across an edge at most
 MAX_SAMPLES = 40      # samples along a side at most
+_ZERO3 = np.zeros(3)  # no rotation, no translation: undistorted points back to pixels
+
+
+def edge_reach_px(module_px: float) -> float:
+    """How far either side of a predicted side its edge is looked for: half a module, 1.5-6 px."""
+    return min(6.0, max(1.5, 0.5 * module_px))
 
 
 @lru_cache(maxsize=1024)
@@ -59,7 +65,7 @@ def refine_corners_by_edges(gray: np.ndarray, origin: np.ndarray, corners: np.nd
 
     # enough samples for a sub-pixel line, few enough to stay cheap on big markers
     n_s = int(min(MAX_SAMPLES, max(6, shortest / 1.5)))
-    reach = min(6.0, max(1.5, 0.5 * module))
+    reach = edge_reach_px(module)
     step = max(STEP_PX, 2 * reach / MAX_OFFSETS)
     n_o = int(round(2 * reach / step)) + 1
     ts, mids = _grid(n_s, n_o, step)
@@ -105,6 +111,3 @@ def refine_corners_by_edges(gray: np.ndarray, origin: np.ndarray, corners: np.nd
         xy[i, 1] = (a1 * c2 - a2 * c1) / det
     pix, _ = cv2.projectPoints(xy, _ZERO3, _ZERO3, camera_matrix, distortion)
     return pix.reshape(4, 2)
-
-
-_ZERO3 = np.zeros(3)

@@ -368,8 +368,10 @@ def detector_target(gates_passed: int, phase: str, n_gates: int) -> tuple[int, i
     pass (`<strategy>:fly_through`) the next one, reported only while the flown marker is out of
     view (so the pass keeps its close-range correction). The next marker is then in hand when
     the pass ends (a low or off-axis one may be out of view by then); -1: no lookahead."""
+    from .strategies.base import PhasedStrategy
     expected = max(0, min(gates_passed, n_gates - 1))
-    ahead = expected + 1 if phase.endswith(":fly_through") and expected + 1 < n_gates else -1
+    passing = phase.endswith(f":{PhasedStrategy.final_phase}")
+    ahead = expected + 1 if passing and expected + 1 < n_gates else -1
     return expected, ahead
 
 

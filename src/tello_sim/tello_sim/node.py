@@ -236,7 +236,12 @@ class TelloSimNode(Node):
                 continue                               # a callback ran; not time yet
             if wake == self._next_tick:
                 self._next_tick += self._clock_period_s
-            self._tick()
+            try:
+                self._tick()
+            except Exception:  # noqa: BLE001
+                if rclpy.ok(context=self.context):
+                    raise
+                break          # Ctrl-C shut the context down in the middle of a tick: a clean exit
 
     def _tick(self) -> None:
         # a late tick catches up at most max_step_wall_s of wall time; beyond that the sim
@@ -281,23 +286,19 @@ class TelloSimNode(Node):
             self._events_pub.publish(String(data=json.dumps(event)))
             self.get_logger().info(f"race event: {json.dumps(event)}")
 
-    def _resolve_waiters(self) -> bool:
-        """Resolve the service futures whose wait is over; True when any was."""
+    def _resolve_waiters(self) -> None:
+        """Resolve the service futures whose wait is over."""
         pending = []
-        resolved = False
         for predicate, deadline, wall_deadline, future in self._waiters:
             if future.done():
                 continue
             if predicate():
                 future.set_result(True)
-                resolved = True
             elif self.world.t >= deadline or time.monotonic() >= wall_deadline:
                 future.set_result(False)
-                resolved = True
             else:
                 pending.append((predicate, deadline, wall_deadline, future))
         self._waiters = pending
-        return resolved
 
     def _publish_frame(self, frame) -> None:
         if frame.image is None:
