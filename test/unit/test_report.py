@@ -62,8 +62,10 @@ def test_report_has_exactly_the_design_schema():
         "perception",
         "latency_ms",
         "realism",
+        "estimate",
     ]
     assert report["realism"] is None  # the sim's draw, when the sim ran
+    assert report["estimate"] is None  # gate_frame has no pose estimate
     assert (
         report["result"] == "finished"
         and report["reason"] is None
@@ -159,6 +161,40 @@ def test_track_png_is_drawn(tmp_path, params_dir):
     )
     data = (tmp_path / "track.png").read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_track_png_draws_the_estimate_beside_the_truth(tmp_path, params_dir, monkeypatch):
+    """racing_line's estimate is a second line on the picture, with its own legend entry."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from tello_common.track import load_track
+
+    track = load_track(params_dir / "tracks" / "three_gates.yaml")
+    traj = [(t, t * 0.3, 0.1 * np.sin(t), 1.0) for t in np.arange(0.0, 22.0, 0.1)]
+    estimate = [(t, x + 0.05, y - 0.2, z) for t, x, y, z in traj[20:]]
+    drawn = []
+    real_savefig = Figure.savefig
+
+    def keep(fig, *args, **kwargs):
+        ax = fig.axes[0]
+        drawn.append(({ln.get_label(): ln.get_data() for ln in ax.get_lines()},
+                      [t.get_text() for t in ax.get_legend().get_texts()]))
+        return real_savefig(fig, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    phases = [(0.0, "racing_line:track")]
+    draw_track(tmp_path / "with.png", track, traj, phases, EVENTS, "t", estimate=estimate)
+    draw_track(tmp_path / "without.png", track, traj, phases, EVENTS, "t")
+    (lines, legend), (lines_without, legend_without) = drawn
+    assert "estimate" in legend and "estimate" not in legend_without
+    assert "estimate" not in lines_without
+    x, y = lines["estimate"]
+    assert list(x) == pytest.approx([p[1] for p in estimate])
+    assert list(y) == pytest.approx([p[2] for p in estimate])
+    assert (tmp_path / "with.png").stat().st_size > 20_000
 
 
 def test_onboard_video_is_h264_at_the_image_rate(tmp_path):

@@ -1,8 +1,9 @@
 """The runner's own ROS node (race_monitor), spun on a background thread.
 
-It records what the race publishes (race_events, ground truth, phases, gate counts, detect and
-latency samples, images for onboard.mp4), prints the progress lines, and calls the services
-(takeoff, start, stop, land) and parameters (strategy, expected_id) the race needs. Every
+It records what the race publishes (race_events, ground truth, the controller's pose estimate,
+phases, gate counts, detect and latency samples, images for onboard.mp4), prints the progress
+lines, and calls the services (takeoff, start, stop, land) and parameters (strategy,
+expected_id) the race needs. Every
 callback that changes what a wait may be waiting for notifies the shared Wakeup; service and
 parameter calls wait on their future's done callback, with a timeout.
 """
@@ -14,6 +15,7 @@ import time
 from typing import Any, Callable
 
 from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
 import numpy as np
 from rcl_interfaces.srv import SetParameters
 import rclpy
@@ -81,6 +83,8 @@ class Monitor:
         self.lock = threading.Lock()
         self.events: list[dict] = []
         self.trajectory: list[tuple[float, float, float, float]] = []
+        #: (t, x, y, z) of the controller's pose estimate (`odom`, racing_line only), in `world`
+        self.estimate: list[tuple[float, float, float, float]] = []
         self.phases: list[tuple[float, str]] = []
         self.detect_ms: list[float] = []
         self.latency_ms: list[float] = []
@@ -106,6 +110,7 @@ class Monitor:
         n.create_subscription(String, "race_events", self._on_event, _latched(200))
         n.create_subscription(String, "realism", self._on_realism, _latched(10))
         n.create_subscription(PoseStamped, "ground_truth", self._on_truth, 50)
+        n.create_subscription(Odometry, "odom", self._on_odom, 50)
         n.create_subscription(String, "phase", self._on_phase, _latched(50))
         n.create_subscription(Int32, "gates_passed", self._on_gates, _latched(10))
         n.create_subscription(Float64, "detect_ms",
@@ -162,6 +167,12 @@ class Monitor:
         with self.lock:
             self.trajectory.append((t, p.x, p.y, p.z))
         self.wakeup.notify()
+
+    def _on_odom(self, msg) -> None:
+        t = seconds_from_stamp(msg.header.stamp)
+        p = msg.pose.pose.position
+        with self.lock:
+            self.estimate.append((t, p.x, p.y, p.z))
 
     def _on_phase(self, msg) -> None:
         t = self.now_s()

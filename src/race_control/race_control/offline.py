@@ -19,6 +19,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .estimate_error import median_error_m
+
 #: sim seconds the referee gets to see the last pass once the strategy is done (as race.py)
 DONE_GRACE_S = 1.0
 
@@ -40,16 +42,11 @@ class OfflineResult:
 
     @property
     def estimate_error_m(self) -> float | None:
-        """Median distance between the estimated and the true position over the race."""
-        if not self.estimate:
-            return None
-        truth = {round(t, 6): (x, y, z) for t, x, y, z in self.trajectory}
-        errors = [
-            float(np.linalg.norm(np.subtract(p, truth[round(t, 6)])))
-            for t, *p in self.estimate
-            if round(t, 6) in truth
-        ]
-        return float(np.median(errors)) if errors else None
+        """Median distance between the estimated and the true position over the race.
+
+        The definition report.json's `estimate.error_m.median` uses (estimate_error.py).
+        """
+        return median_error_m(self.estimate, self.trajectory)
 
     @property
     def gates_passed(self) -> int:

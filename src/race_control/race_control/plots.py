@@ -1,7 +1,8 @@
 """track.png: a top view of the race (matplotlib, Agg; no display needed).
 
 Gates as short segments across their opening with the marker side marked and an arrow for the
-direction of flight; the flown path coloured by the controller's phase; passes and collisions.
+direction of flight; the flown path coloured by the controller's phase; the strategy's pose
+estimate beside it, when it has one (racing_line's `odom`); passes and collisions.
 """
 
 from __future__ import annotations
@@ -27,8 +28,14 @@ def draw_track(
     phases: Sequence[tuple[float, str]],
     events: Sequence[dict],
     title: str,
+    estimate: Sequence[tuple[float, float, float, float]] = (),
 ) -> None:
-    """trajectory: (t, x, y, z) in world; phases: (t, '<strategy>:<phase>') changes."""
+    """Draw the top view into `path`.
+
+    trajectory: (t, x, y, z) in world, the truth; phases: (t, '<strategy>:<phase>') changes;
+    estimate: (t, x, y, z) in world, the strategy's pose estimate (a dashed line, legend
+    "estimate"; none drawn when empty).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -88,6 +95,11 @@ def draw_track(
                 if labels[start] in names:
                     names.remove(labels[start])
                 start = i
+
+    if len(estimate) >= 2:
+        est = np.asarray(estimate, dtype=float)
+        ax.plot(est[:, 1], est[:, 2], color="black", lw=1.2, ls="--", alpha=0.8,
+                label="estimate", zorder=6)
 
     passed = [e for e in events if e.get("type") == "gate_passed"]
     hits = [e for e in events if e.get("type") == "collision"]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import importlib.util
+import math
 import os
 from pathlib import Path
 import shutil
@@ -21,6 +22,7 @@ import time
 from typing import Callable
 
 from .course import expected_ids, GateOrder
+from .estimate_error import error_summary
 from .graph import DRONE_NODE, ExitWatch, graph_env, graph_specs, start_graph
 from .monitor import Monitor
 from .plots import draw_track
@@ -50,6 +52,8 @@ class Progress:
     airborne: bool = False
     started: bool = False
     t_start: float = 0.0
+    #: the monitor's clock when the race loop ended (the landing follows); None before
+    t_end: float | None = None
     sim_elapsed: float = 0.0
     race_wall: float = 0.0
 
@@ -134,7 +138,11 @@ class Race:
         self._takeoff()
         self._wait_airborne()
         self._start_controller()
-        self._race_loop()
+        try:
+            self._race_loop()
+        finally:
+            # the estimate's error is measured up to here (see _race_window)
+            self.progress.t_end = self.monitor.now_s()
 
     def _wind_down(self) -> None:
         if self.record.error and self.monitor is not None:
@@ -398,11 +406,14 @@ class Race:
             time.sleep(3.0)       # no referee on a real drone: time to touch down and settle
 
     # --- the outputs ---------------------------------------------------------------------------
-    def _collect(self) -> tuple[list, list, str | None]:
-        """Copy what the monitor recorded into the record; (trajectory, phases, video error)."""
+    def _collect(self) -> tuple[list, list, list, str | None]:
+        """Copy what the monitor recorded into the record.
+
+        Returns (trajectory, phases, estimate during the race, video error).
+        """
         m, rec = self.monitor, self.record
         if m is None:
-            return [], [], None
+            return [], [], [], None
         with m.lock:
             rec.events = list(m.events)
             rec.detect_ms = list(m.detect_ms)
@@ -411,12 +422,26 @@ class Race:
             rec.controller_pass_times = list(m.controller_pass_times)
             rec.realism = m.realism
             trajectory, phases = list(m.trajectory), list(m.phases)
+            estimate = self._race_window(m.estimate)
+        rec.estimate = error_summary(estimate, trajectory)
         video_error = m.video.error if m.video is not None else None
         m.close()
-        return trajectory, phases, video_error
+        return trajectory, phases, estimate, video_error
+
+    def _race_window(self, samples: list) -> list:
+        """Return the samples from the controller's start to the end of the race loop.
+
+        The offline loop measures its estimate over the same span; the landing that follows
+        is not flown on the estimate.
+        """
+        p = self.progress
+        if not p.started:
+            return []
+        end = math.inf if p.t_end is None else p.t_end
+        return [s for s in samples if p.t_start <= s[0] <= end]
 
     def _write_outputs(self) -> dict:
-        trajectory, phases, video_error = self._collect()
+        trajectory, phases, estimate, video_error = self._collect()
         self._close_sinks()
         report = build_report(self.record)
         write_report(report, self.out / "report.json")
@@ -425,7 +450,7 @@ class Race:
                      self.out / "phases.jsonl")
         try:
             draw_track(self.out / "track.png", self.track, trajectory, phases,
-                       self.record.events, self._title(report))
+                       self.record.events, self._title(report), estimate=estimate)
         except Exception as exc:  # noqa: BLE001 - the report is written; the picture is extra
             print(f"tello-race: track.png failed: {exc}", file=sys.stderr)
         if video_error:

@@ -47,6 +47,9 @@ class RaceRecord:
     timed_out: bool = False
     reason: str | None = None  # why it ended short of the finish, if not an error
     realism: dict | None = None  # the sim's preset and its draw (None: a real drone)
+    #: the estimate's error against the truth (estimate_error.error_summary); None without
+    #: an estimate (the paper's strategies) or without a truth (a real drone)
+    estimate: dict | None = None
 
 
 def result_of(record: RaceRecord) -> str:
@@ -126,6 +129,7 @@ def build_report(record: RaceRecord) -> dict[str, Any]:
             "p99": percentile(record.latency_ms, 99),
         },
         "realism": record.realism,
+        "estimate": record.estimate,
     }
 
 
