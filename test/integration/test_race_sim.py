@@ -88,7 +88,8 @@ def test_each_strategy_flies_three_gates(ros_env, tmp_path, strategy):
     out = tmp_path / strategy
     proc = run_race(ros_env, out, "--strategy", strategy)
     assert proc.returncode == 0, f"exit {proc.returncode}"
-    check_report_against_events(out, strategy)
+    report = check_report_against_events(out, strategy)
+    assert report["estimate"] is None  # the paper's strategies publish no pose estimate
     phases = [
         json.loads(line)["phase"] for line in (out / "phases.jsonl").read_text().splitlines()
     ]
