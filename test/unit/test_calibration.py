@@ -66,6 +66,10 @@ def test_param_paths_resolve_in_the_checkout(tmp_path, monkeypatch):
         resolve_param_path("three_gates.yaml", "tracks")
         == params_dir() / "tracks" / "three_gates.yaml"
     )
+    # a bare track name, as in `tello-race sim --track three_gates`
+    tracks = params_dir() / "tracks"
+    assert resolve_param_path("three_gates", "tracks") == tracks / "three_gates.yaml"
+    assert resolve_param_path("no_such_track", "tracks") == tracks / "no_such_track"
     own = tmp_path / "mine.yaml"
     own.write_text("x: 1")
     assert resolve_param_path(str(own), "tracks") == own

@@ -151,3 +151,49 @@ def test_unknown_or_bad_parameter_is_exit_2_before_any_race(tmp_path, capsys) ->
     )
     assert "d1_m" in capsys.readouterr().err
     assert not (tmp_path / "races.jsonl").exists()
+
+
+def test_realism_settings_are_part_of_the_key_and_the_plain_keys_stay() -> None:
+    # the key of a race without settings is the one sweeps wrote before settings existed, so
+    # resuming an older sweep runs nothing again (key taken from such a races.jsonl)
+    old = RaceSpec("racing_line", "three_gates.yaml", realism="real", seed=1)
+    assert old.key() == "00e5394fc0e72d46"
+    plain = RaceSpec("gate_frame", "three_gates.yaml", realism="real", seed=3)
+    assert "realism_set" not in plain.as_dict()
+    off = RaceSpec(
+        "gate_frame", "three_gates.yaml", realism="real", seed=3,
+        realism_set=(("camera_pitch_deg_range", (0.0, 0.0)),),
+    )
+    assert off.key() != plain.key()
+    assert off.as_dict()["realism_set"] == {"camera_pitch_deg_range": (0.0, 0.0)}
+    m = Matrix(("gate_frame",), ("t",), realisms=("real",), realism_set={"dead_time_s": 0.0})
+    assert all(dict(r.realism_set) == {"dead_time_s": 0.0} for r in m.races())
+
+
+def test_a_realism_setting_reaches_the_race(tmp_path) -> None:
+    # the unknown camera pitch switched off: the race reports what it drew, 0 deg
+    assert (
+        sweep_main(
+            [
+                "sweep", "--strategy", "gate_frame", "--track", "three_gates", "--lighting",
+                "daylight", "--realism", "real", "--seeds", "1", "--timeout", "0.5",
+                "--realism-set", "camera_pitch_deg_range=[0, 0]", "--jobs", "1", "--quiet",
+                "--out", str(tmp_path),
+            ]
+        )
+        == 0
+    )
+    (row,) = load_results(tmp_path / "races.jsonl").values()
+    assert row["realism_set"] == {"camera_pitch_deg_range": [0, 0]}
+    assert row["realism_drawn"]["camera_pitch_deg"] == 0.0
+    assert row["track"] == "three_gates"  # a bare track name resolves under params/tracks
+
+
+def test_an_unknown_or_bad_realism_setting_is_exit_2(tmp_path, capsys) -> None:
+    for setting, named in (("no_such_effect=1", "no_such_effect"), ("dead_time_s=abc", "dead")):
+        assert (
+            sweep_main(["sweep", "--realism-set", setting, "--out", str(tmp_path), "--quiet"])
+            == 2
+        )
+        assert named in capsys.readouterr().err
+    assert not (tmp_path / "races.jsonl").exists()

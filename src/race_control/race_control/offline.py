@@ -89,6 +89,7 @@ def fly_offline(
     render: bool = True,
     gate_order: bool = True,
     realism: str = "ideal",
+    realism_set: Mapping[str, Any] | None = None,
 ) -> OfflineResult:
     from gate_perception.detector import DetectorConfig, GateDetector
     from gate_perception.track_geometry import geometry_from_track
@@ -97,7 +98,7 @@ def fly_offline(
     from tello_common.paths import default_camera_file, params_dir, resolve_param_path
     from tello_common.rc_mapping import twist_to_rc
     from tello_common.track import load_track
-    from tello_sim.reality import preset, PRESETS
+    from tello_sim.reality import preset, PRESETS, with_overrides
     from tello_sim.world import SimConfig, SimWorld
 
     from .estimator import telemetry_from_state
@@ -114,7 +115,7 @@ def fly_offline(
         track,
         calib,
         SimConfig(lighting=lighting, seed=seed, render=render),
-        preset(realism),
+        with_overrides(preset(realism), dict(realism_set or {})),
         realism,
     )
     if realism != "ideal":
@@ -214,10 +215,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=90.0)
     p.add_argument("--realism", default="real")
     p.add_argument("--param", action="append", default=[], help="k=v (YAML value)")
+    p.add_argument(
+        "--realism-set", action="append", default=[], help="realism field=v (YAML value)"
+    )
     a = p.parse_args(argv)
     import yaml
 
     params = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.param)}
+    realism_set = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.realism_set)}
     r = fly_offline(
         a.track,
         a.strategy,
@@ -226,6 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=a.seed,
         timeout_s=a.timeout,
         realism=a.realism,
+        realism_set=realism_set,
     )
     err = r.estimate_error_m
     print(

@@ -39,6 +39,9 @@ class RaceSpec:
     #: controller parameter overrides, sorted (name, value) pairs
     overrides: tuple[tuple[str, Any], ...] = ()
     timeout_s: float = 90.0
+    #: realism field overrides on top of the preset, sorted (field, value) pairs: an effect
+    #: switched off to see what it costs (`bench_race.py --attribute`), or a fault
+    realism_set: tuple[tuple[str, Any], ...] = ()
 
     def key(self) -> str:
         """Return a stable id of the race: the same spec always has the same key."""
@@ -49,6 +52,10 @@ class RaceSpec:
         """Return the spec as JSON-ready data (overrides as a mapping)."""
         d = asdict(self)
         d["overrides"] = dict(self.overrides)
+        if self.realism_set:
+            d["realism_set"] = dict(self.realism_set)
+        else:
+            del d["realism_set"]  # races of the plain presets keep the keys they had
         return d
 
 
@@ -70,6 +77,8 @@ class Matrix:
     #: overrides applied to every race
     fixed_overrides: Mapping[str, Any] = field(default_factory=dict)
     timeout_s: float = 90.0
+    #: realism field overrides applied to every race (RaceSpec.realism_set)
+    realism_set: Mapping[str, Any] = field(default_factory=dict)
 
     def races(self) -> list[RaceSpec]:
         """Every race of the matrix."""
@@ -91,6 +100,7 @@ class Matrix:
                         seed=int(seed),
                         overrides=tuple(sorted(overrides.items())),
                         timeout_s=self.timeout_s,
+                        realism_set=tuple(sorted(self.realism_set.items())),
                     )
                 )
         return out
@@ -114,6 +124,7 @@ def run_race(spec: RaceSpec) -> dict[str, Any]:
             seed=spec.seed,
             timeout_s=spec.timeout_s,
             realism=spec.realism,
+            realism_set=dict(spec.realism_set),
         )
     except Exception as exc:  # noqa: BLE001 - a bad race must not end the sweep; its row says why
         row.update(

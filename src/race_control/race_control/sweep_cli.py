@@ -54,6 +54,13 @@ def _axis(text: str) -> tuple[str, list[Any]]:
     return key.strip(), [yaml.safe_load(v) for v in values.split(",")]
 
 
+def _setting(text: str) -> tuple[str, Any]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
+    key, value = text.split("=", 1)
+    return key.strip(), yaml.safe_load(value)
+
+
 def _range(text: str) -> tuple[str, tuple[float, float]]:
     try:
         key, span = text.split("=", 1)
@@ -108,6 +115,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="a controller parameter axis (one value: fixed)",
     )
     s.add_argument(
+        "--realism-set",
+        dest="realism_set",
+        action="append",
+        type=_setting,
+        default=[],
+        metavar="FIELD=V",
+        help="a realism field on top of the preset for every race, e.g. "
+        "camera_pitch_deg_range=[0,0] or dead_time_s=0 (repeatable)",
+    )
+    s.add_argument(
         "--by",
         default="realism,strategy,lighting",
         help="summary groups, comma-separated race fields",
@@ -146,6 +163,8 @@ def sweep_main(args) -> int:
         args.strategy,
         [{**fixed, **dict(zip(axes, combo))} for combo in _combos(axes)],
     )
+    if not reason:
+        reason = _check_realism(args.realism, dict(args.realism_set))
     if reason:
         print(f"tello-race sweep: {reason}", file=sys.stderr)
         return EXIT_CONFIG
@@ -158,6 +177,7 @@ def sweep_main(args) -> int:
         parameter_axes=axes,
         fixed_overrides=fixed,
         timeout_s=args.timeout,
+        realism_set=dict(args.realism_set),
     )
     out = Path(args.out)
     run = run_sweep(matrix, out, jobs=args.jobs, ray_address=args.ray, progress=not args.quiet)
@@ -193,6 +213,18 @@ def _check(strategies: Sequence[str], override_sets: Sequence[dict[str, Any]]) -
                 config_from_parameters(name, overrides)
             except (ValueError, TypeError) as exc:
                 return str(exc)
+    return None
+
+
+def _check_realism(presets: Sequence[str], settings: dict[str, Any]) -> str | None:
+    """Return why realism field overrides are invalid on one of the presets, or None."""
+    from tello_sim.reality import preset, with_overrides
+
+    for name in presets:
+        try:
+            with_overrides(preset(name), settings)
+        except (ValueError, TypeError) as exc:
+            return str(exc)
     return None
 
 

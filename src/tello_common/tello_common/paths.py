@@ -36,8 +36,16 @@ def default_camera_file() -> Path:
 
 
 def resolve_param_path(value: str, subdir: str = "") -> Path:
-    """Return a user-given path as is when it exists, else relative to params/<subdir>/."""
+    """Return a user-given path as is when it exists, else relative to params/<subdir>/.
+
+    A bare name may leave out `.yaml` (`--track three_gates`), as the README's examples do.
+    """
     path = Path(value).expanduser()
     if path.exists() or path.is_absolute():
         return path
-    return params_dir() / subdir / value
+    installed = params_dir() / subdir / value
+    if not installed.exists() and not installed.suffix:
+        with_suffix = installed.with_name(installed.name + ".yaml")
+        if with_suffix.exists():
+            return with_suffix
+    return installed
