@@ -1,24 +1,30 @@
-"""Race benchmark: `tello-race sim` over realism x strategies x lighting x seeds x tracks.
+"""Race benchmark: realism x strategies x lighting x seeds x tracks, with the paper's Table III.
 
-Real nodes, real DDS.
-
-    .venv/bin/python test/benchmarks/bench_race.py          # full: 2 x 2 x 2 x 10 seeds x 3 tracks
+    .venv/bin/python test/benchmarks/bench_race.py          # full: 2 x 3 x 2 x 10 seeds x 3 tracks
     .venv/bin/python test/benchmarks/bench_race.py --quick  # 2 seeds on three_gates
-    ... --realism real --tracks three_gates,slalom --seeds 3 --realtime-factor 1.0 --timeout 120
+    ... --realism real --strategies drone_frame,gate_frame --graph-sample 12 --attribute 2
+    ... --via graph --tracks three_gates --seeds 3           # every race through the ROS graph
+
+`--via sweep` (default) flies the matrix through `tello-race sweep` (race_control.sweep: the
+ROS-free loop over the same sim, reality model, detector, estimator and strategies, one race per
+core, resumable under out/bench/race_sweep/); `--via graph` through `tello-race sim` (real
+nodes over DDS, one ROS domain per race), which also measures the image -> cmd_vel latency and
+each node's CPU seconds per wall second (sampled from /proc/<pid>/stat). `--graph-sample N`
+flies N of the sweep's races, spread over its cells, through the graph one at a time: the time
+the graph would take for the matrix against the sweep's measured time, the outcomes side by
+side, and the CPU per node.
 
 `--realism real` is the world of the published numbers (tello_sim.reality), `ideal` the kind
 one, `both` (default) runs each for comparison and prints the paper's Table III (passes,
 collisions, lap time per strategy and lighting) beside ours under both. Every race that missed
 a gate is listed with its reason (crash: collision, blind: ..., timeout) and what the seed drew
-(camera pitch, rc gain, flow failures), to say which effect cost it. Each node's CPU seconds per
-wall second are sampled from /proc/<pid>/stat while the races run.
+(camera pitch, rc gain, flow failures); `--attribute N` re-flies up to N of them per strategy
+and lighting with one effect of the real world off at a time (EFFECTS) and says which effect,
+switched off alone, lets the race pass every gate.
 
-Races run one after another (or `--jobs` at once), each on its own ROS domain. Per race: gates
-passed, collisions, crash, lap time, image-stamp -> cmd_vel latency (p50/p99, sim time, from the
-controller's control_latency_ms). Prints a table with the paper's lap times beside ours
-(strategy 1: 26.5 s, strategy 2: 14.4 s) and checks the goals: >= 95 % of gates passed in
-daylight by both strategies, latency p50 <= 15 ms. Writes out/bench/race.json after every race
-(so a partial run still leaves its numbers).
+Prints the paper's lap times beside ours (strategy 1: 26.5 s, strategy 2: 14.4 s) and checks
+the goals: >= 95 % of gates passed in daylight, latency p50 <= 15 ms (graph races only).
+Writes out/bench/race.json after every step (so a partial run still leaves its numbers).
 """
 
 from __future__ import annotations
@@ -396,11 +402,164 @@ def goals(rows: list[dict]) -> dict:
     }
 
 
+#: one effect of the real preset switched off at a time (`--attribute`): the realism fields that
+#: make it ideal again. A failed race that passes every gate with one of them off failed of it.
+EFFECTS: dict[str, dict] = {
+    "camera pitch": {"camera_pitch_deg_range": [0.0, 0.0]},
+    "command path": {
+        "rc_rate_hz": 0.0,
+        "uplink_delay_s": 0.0,
+        "dead_time_s": 0.0,
+        "time_constant_xy_s": -1.0,
+        "time_constant_z_s": -1.0,
+        "time_constant_yaw_s": -1.0,
+    },
+    "rc gain": {"rc_gain_range": [1.0, 1.0], "yaw_gain_range": [1.0, 1.0]},
+    "tilt": {"attitude": False},
+    "calibration": {"calibration_mismatch": 0.0},
+    "drift": {"drift": False},
+    "video": {"h264": False, "datagram_loss": 0.0, "frame_drop": 0.0},
+    "latency": {"latency_min_s": -1.0, "latency_max_s": -1.0},
+}
+
+
+def _track_file(track: str) -> str:
+    return track if track.endswith(".yaml") else f"{track}.yaml"
+
+
+def row_from_sweep(row: dict) -> dict:
+    """Return a sweep row (races.jsonl) in this benchmark's race format (no graph-only fields)."""
+    drawn = dict(row.get("realism_drawn") or {})
+    drawn.pop("config", None)
+    return {
+        "realism": row["realism"],
+        "reason": row.get("reason") or (None if row["result"] == "finished" else row["result"]),
+        "drawn": drawn,
+        "cpu_s_per_s": None,
+        "strategy": row["strategy"],
+        "track": Path(row["track"]).stem,
+        "lighting": row["lighting"],
+        "seed": row["seed"],
+        "exit_code": None,
+        "result": row["result"],
+        "gates_total": row.get("gates_total", 0),
+        "gates_passed": row.get("gates_passed", 0),
+        "collisions": row.get("collisions", 0),
+        "lap_time_s": row.get("lap_time_s"),
+        "latency_p50_ms": None,
+        "latency_p99_ms": None,
+        "detect_ms_p50": None,
+        "frames": None,
+        "wall_s": row.get("wall_s"),
+        "sim_s": row.get("sim_s"),
+        "estimate_error_m": row.get("estimate_error_m"),
+        "achieved_rtf": None,
+    }
+
+
+def graph_sample(plan: list[tuple], n: int) -> list[tuple]:
+    """Return `n` races of the plan spread over its cells.
+
+    Each (realism, strategy, track, lighting) cell gives its first seed before any cell gives
+    a second, in the plan's seed-major order.
+    """
+    by_cell: dict[tuple, list[tuple]] = {}
+    for job in plan:
+        by_cell.setdefault(job[:4], []).append(job)
+    picked: list[tuple] = []
+    depth = 0
+    while len(picked) < min(n, len(plan)):
+        for jobs in by_cell.values():
+            if depth < len(jobs) and len(picked) < n:
+                picked.append(jobs[depth])
+        depth += 1
+    return picked
+
+
+def attribute(failed: list[dict], out: Path, jobs: int, timeout_s: float) -> list[dict]:
+    """Re-fly each failed race under `real` with one effect off at a time, through the sweep.
+
+    Returns one row per failed race: which effects, switched off alone, let it pass every gate.
+    """
+    from race_control.sweep import Matrix, run_in_pool, run_sweep
+
+    specs = {}
+    for effect, settings in EFFECTS.items():
+        for r in failed:
+            (spec,) = Matrix(
+                strategies=(r["strategy"],),
+                tracks=(_track_file(r["track"]),),
+                lightings=(r["lighting"],),
+                realisms=("real",),
+                seeds=(r["seed"],),
+                timeout_s=timeout_s,
+                realism_set=settings,
+            ).races()
+            specs[(r["strategy"], r["track"], r["lighting"], r["seed"], effect)] = spec
+    # one sweep over every (race, effect): the pool keeps every core busy
+    run = run_sweep(
+        _Specs(list(specs.values())),
+        out,
+        jobs=jobs,
+        executor=lambda todo: run_in_pool(todo, jobs),
+    )
+    by_key = {row["key"]: row for row in run.rows}
+    rows = []
+    for r in failed:
+        recovered, outcome = [], {}
+        for effect in EFFECTS:
+            spec = specs[(r["strategy"], r["track"], r["lighting"], r["seed"], effect)]
+            row = by_key.get(spec.key(), {})
+            outcome[effect] = f"{row.get('gates_passed', 0)}/{row.get('gates_total', 0)}"
+            if row.get("gates_total") and row["gates_passed"] == row["gates_total"]:
+                recovered.append(effect)
+        rows.append(
+            {
+                **{k: r[k] for k in ("strategy", "track", "lighting", "seed", "reason")},
+                "gates": f"{r['gates_passed']}/{r['gates_total']}",
+                "recovered_by": recovered,
+                "with_one_effect_off": outcome,
+            }
+        )
+    return rows
+
+
+class _Specs:
+    """A Matrix-like list of race specs (run_sweep needs only `races()`)."""
+
+    def __init__(self, specs: list) -> None:
+        self._specs = specs
+
+    def races(self) -> list:
+        return list(self._specs)
+
+
+def print_attribution(rows: list[dict]) -> None:
+    """Print per failed race the effects that alone let it pass; then how often each did."""
+    if not rows:
+        return
+    print("\nfailed races under real, re-flown with one effect off at a time:")
+    for r in rows:
+        print(
+            f"  {r['strategy']:<12}{r['lighting']:<11}{r['track']:<12}seed {r['seed']:<3}"
+            f"{r['gates']} ({r['reason']}): "
+            + (
+                f"passes with {', '.join(r['recovered_by'])} off"
+                if r["recovered_by"]
+                else "no single effect off lets it pass"
+            )
+        )
+    counts = {e: sum(e in r["recovered_by"] for r in rows) for e in EFFECTS}
+    none = sum(not r["recovered_by"] for r in rows)
+    text = ", ".join(f"{e} {n}" for e, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+    print(f"  of {len(rows)} failed races, recovered by switching off: {text}; by none: {none}")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--quick", action="store_true", help="2 seeds on three_gates")
     p.add_argument("--tracks", default="three_gates,slalom,yawed")
-    p.add_argument("--strategies", default="drone_frame,gate_frame")
+    p.add_argument("--strategies", default="drone_frame,gate_frame,racing_line")
     p.add_argument("--lightings", default="daylight,artificial")
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--first-seed", type=int, default=1)
@@ -410,42 +569,160 @@ def main(argv=None) -> int:
         default="both",
         help="the world(s) to race in; the goals are judged under real",
     )
+    p.add_argument(
+        "--via",
+        choices=("sweep", "graph"),
+        default="sweep",
+        help="sweep: the ROS-free loop (tello-race sweep), one race per core; graph: "
+        "tello-race sim, real nodes over DDS, latency and CPU per node measured",
+    )
+    p.add_argument(
+        "--graph-sample",
+        type=int,
+        default=0,
+        metavar="N",
+        help="after a sweep, fly N of its races through the graph one at a time: the time "
+        "ratio, the outcomes side by side and the CPU per node",
+    )
+    p.add_argument(
+        "--attribute",
+        type=int,
+        default=0,
+        metavar="N",
+        help="re-fly up to N failed races per strategy and lighting under real with one "
+        "effect off at a time, to say which effect cost the gates",
+    )
     p.add_argument("--realtime-factor", type=float, default=1.0)
     p.add_argument("--timeout", type=float, default=120.0, help="sim seconds per race")
     p.add_argument("--out", default=str(REPO / "out" / "bench"))
     p.add_argument(
         "--jobs",
         type=int,
-        default=1,
-        help="races at once, each on its own ROS domain (2 on 2 cores: ~1.15 cores per race, "
-        "so the sim may fall below real time; latency is then measured under that load)",
+        default=0,
+        help="races at once (sweep: default one per core; graph: default 1, each on its own "
+        "ROS domain, 2 on 2 cores: ~1.15 cores per race, so the sim may fall below real time)",
     )
     a = p.parse_args(argv)
     tracks = ["three_gates"] if a.quick else a.tracks.split(",")
     seeds = list(range(a.first_seed, a.first_seed + (2 if a.quick else a.seeds)))
+    strategies = a.strategies.split(",")
+    lightings = a.lightings.split(",")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     name = "race_quick.json" if a.quick else "race.json"
-    races: list[dict] = []
     # seed-major: a run cut short still covers every track, lighting and strategy evenly
     worlds = ["real", "ideal"] if a.realism == "both" else [a.realism]
     plan = [
         (w, s, t, light, seed)
         for seed in seeds
         for t in tracks
-        for light in a.lightings.split(",")
-        for s in a.strategies.split(",")
+        for light in lightings
+        for s in strategies
         for w in worlds
     ]
+    config = {
+        "via": a.via,
+        "realism": worlds,
+        "strategies": strategies,
+        "tracks": tracks,
+        "lightings": lightings,
+        "seeds": seeds,
+        "realtime_factor": a.realtime_factor,
+        "timeout_s": a.timeout,
+        "planned": len(plan),
+        "cpu_count": os.cpu_count(),
+    }
+    doc: dict = {"config": config}
+
+    def write(races: list[dict]) -> None:
+        rows = summarise(races)
+        doc.update(summary=rows, goals=goals(rows), races=races)
+        config["done"] = len(races)
+        (out / name).write_text(json.dumps(doc, indent=2) + "\n")
+
+    if a.via == "sweep":
+        from race_control.sweep import Matrix, run_sweep
+
+        jobs = a.jobs or os.cpu_count() or 1
+        config["jobs"] = jobs
+        sweep_dir = out / ("race_sweep_quick" if a.quick else "race_sweep")
+        matrix = Matrix(
+            strategies=strategies,
+            tracks=[_track_file(t) for t in tracks],
+            lightings=lightings,
+            realisms=worlds,
+            seeds=seeds,
+            timeout_s=a.timeout,
+        )
+        run = run_sweep(matrix, sweep_dir, jobs=jobs)
+        races = [row_from_sweep(r) for r in run.rows]
+        sim_total = sum(r.get("sim_s") or 0.0 for r in run.rows)
+        doc["sweep"] = {
+            "dir": str(sweep_dir),
+            "races": len(run.rows),
+            "ran": run.ran,
+            "already_done": run.skipped,
+            "wall_s": round(run.wall_s, 1),
+            "sim_s": round(sim_total, 1),
+            "jobs": jobs,
+        }
+        print(
+            f"sweep: {len(run.rows)} races ({run.ran} run now) in {run.wall_s:.0f} s wall, "
+            f"{sim_total:.0f} s of racing, {jobs} at once -> {sweep_dir}"
+        )
+        write(races)
+        if a.graph_sample:
+            doc["graph_sample"] = compare_with_graph(
+                plan, races, run, a.graph_sample, out, a.realtime_factor, a.timeout
+            )
+            write(races)
+    else:
+        races = run_graph(plan, out, a.jobs or 1, a.realtime_factor, a.timeout, write)
+    rows = summarise(races)
+    print()
+    print_table(rows)
+    print()
+    print_table_iii(rows)
+    print_failures(races)
+    if a.attribute:
+        failed = [
+            r
+            for r in races
+            if r["realism"] == "real" and r["gates_total"] and r["gates_passed"] < r["gates_total"]
+        ]
+        picked: list[dict] = []
+        for cell in sorted({(r["strategy"], r["lighting"]) for r in failed}):
+            picked += [r for r in failed if (r["strategy"], r["lighting"]) == cell][: a.attribute]
+        doc["attribution"] = attribute(
+            picked, out / "race_attribution", a.jobs or os.cpu_count() or 1, a.timeout
+        )
+        write(races)
+        print_attribution(doc["attribution"])
+    print()
+    print_cpu(races if a.via == "graph" else doc.get("graph_sample", {}).get("races", []))
+    g = goals(rows)
+    print(
+        f"\ngoals ({g['realism']}): >= {GOAL_PASS_PCT:.0f} % gates in daylight: "
+        f"{g['daylight_gates_passed_pct']} -> "
+        f"{'met' if g['daylight_goal_met'] else 'NOT met'}; "
+        f"latency p50 <= {GOAL_LATENCY_P50_MS:.0f} ms: "
+        f"median {g['latency_p50_ms_median']} ms -> "
+        f"{'met' if g['latency_goal_met'] else 'NOT met'}"
+    )
+    print(f"wrote {out / name}")
+    return 0
+
+
+def run_graph(plan, out: Path, jobs: int, rtf: float, timeout_s: float, write) -> list[dict]:
+    """Fly every race of the plan through `tello-race sim` (`jobs` at once)."""
+    races: list[dict] = []
     t0 = time.monotonic()
     lock = threading.Lock()
 
     def one(job: tuple[str, str, str, str, int]) -> None:
         realism, strategy, track, lighting, seed = job
         race_out = out / "races" / f"{realism}-{track}-{strategy}-{lighting}-{seed}"
-        r = run_one(
-            strategy, track, lighting, seed, race_out, a.realtime_factor, a.timeout, realism
-        )
+        r = run_one(strategy, track, lighting, seed, race_out, rtf, timeout_s, realism)
         with lock:
             races.append(r)
             print(
@@ -458,47 +735,67 @@ def main(argv=None) -> int:
                 f"({r['reason'] or 'ok'}) cpu {r['cpu_s_per_s']}",
                 flush=True,
             )
-            rows = summarise(races)
-            doc = {
-                "config": {
-                    "realism": worlds,
-                    "tracks": tracks,
-                    "seeds": seeds,
-                    "realtime_factor": a.realtime_factor,
-                    "timeout_s": a.timeout,
-                    "planned": len(plan),
-                    "done": len(races),
-                    "jobs": a.jobs,
-                    "cpu_count": os.cpu_count(),
-                },
-                "summary": rows,
-                "goals": goals(rows),
-                "races": races,
-            }
-            (out / name).write_text(json.dumps(doc, indent=2) + "\n")
+            write(races)
 
-    with ThreadPoolExecutor(max_workers=max(1, a.jobs)) as pool:
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         for f in [pool.submit(one, job) for job in plan]:
             f.result()
-    rows = summarise(races)
-    print()
-    print_table(rows)
-    print()
-    print_table_iii(rows)
-    print_failures(races)
-    print()
-    print_cpu(races)
-    g = goals(rows)
+    return races
+
+
+def compare_with_graph(plan, races, run, n: int, out: Path, rtf: float, timeout_s: float) -> dict:
+    """Fly `n` of the sweep's races through the graph one at a time; the time ratio.
+
+    The graph's time for the whole matrix is the sample's mean wall time per race times the
+    matrix size (the sample is spread over every cell); the sweep's is its measured wall time.
+    """
+    sample = graph_sample(plan, n)
+    by_job = {
+        (r["realism"], r["strategy"], r["track"], r["lighting"], r["seed"]): r for r in races
+    }
+    graph_races = []
+    t0 = time.monotonic()
+    for i, (realism, strategy, track, lighting, seed) in enumerate(sample, 1):
+        race_out = out / "races_graph" / f"{realism}-{track}-{strategy}-{lighting}-{seed}"
+        g = run_one(strategy, track, lighting, seed, race_out, rtf, timeout_s, realism)
+        s = by_job[(realism, strategy, track, lighting, seed)]
+        g["sweep"] = {k: s[k] for k in ("result", "gates_passed", "lap_time_s", "wall_s", "sim_s")}
+        graph_races.append(g)
+        print(
+            f"[graph {i}/{len(sample)} {time.monotonic() - t0:6.0f} s] {realism} {track} "
+            f"{strategy} {lighting} seed {seed}: graph {g['gates_passed']}/{g['gates_total']} "
+            f"lap {g['lap_time_s']} in {g['wall_s']} s; sweep {s['gates_passed']}/"
+            f"{s['gates_total']} lap {s['lap_time_s']} ({s['wall_s']} s on one core)",
+            flush=True,
+        )
+    graph_wall = sum(g["wall_s"] for g in graph_races)
+    per_race = graph_wall / len(graph_races)
+    graph_total = per_race * len(races)
+    sweep_wall = run.wall_s if run.ran == len(run.rows) else None
+    agree = sum(g["gates_passed"] == g["sweep"]["gates_passed"] for g in graph_races)
+    result = {
+        "races": graph_races,
+        "sample": len(graph_races),
+        "graph_wall_s_sample": round(graph_wall, 1),
+        "graph_wall_s_per_race": round(per_race, 2),
+        "graph_wall_s_matrix_estimate": round(graph_total, 1),
+        "sweep_wall_s_matrix": None if sweep_wall is None else round(sweep_wall, 1),
+        "ratio": None if sweep_wall is None else round(sweep_wall / graph_total, 3),
+        "same_gates_passed": agree,
+    }
     print(
-        f"\ngoals ({g['realism']}): >= {GOAL_PASS_PCT:.0f} % gates in daylight: "
-        f"{g['daylight_gates_passed_pct']} -> "
-        f"{'met' if g['daylight_goal_met'] else 'NOT met'}; "
-        f"latency p50 <= {GOAL_LATENCY_P50_MS:.0f} ms: "
-        f"median {g['latency_p50_ms_median']} ms -> "
-        f"{'met' if g['latency_goal_met'] else 'NOT met'}"
+        f"\nthe graph one race at a time: {per_race:.1f} s per race over {len(graph_races)} "
+        f"races spread over the matrix -> {graph_total:.0f} s for its {len(races)} races; "
+        + (
+            f"the sweep took {sweep_wall:.0f} s: {sweep_wall / graph_total:.2f} of the "
+            "graph's time"
+            if sweep_wall is not None
+            else "(the sweep was resumed: no wall time for the whole matrix)"
+        )
+        + f"; same gates passed in {agree}/{len(graph_races)} (the real world's draws diverge "
+        "with timing)"
     )
-    print(f"wrote {out / name}")
-    return 0
+    return result
 
 
 if __name__ == "__main__":
