@@ -197,3 +197,20 @@ def test_an_unknown_or_bad_realism_setting_is_exit_2(tmp_path, capsys) -> None:
         )
         assert named in capsys.readouterr().err
     assert not (tmp_path / "races.jsonl").exists()
+
+
+def test_every_strategy_has_a_tuning_space_around_what_we_fly() -> None:
+    from race_control.overrides import check_override
+    from race_control.strategies import default_parameters, parameters_from_yaml, STRATEGIES
+    from race_control.tune import DEFAULT_SPACES
+    from tello_common.paths import params_dir
+
+    flown = {**default_parameters(), **parameters_from_yaml(params_dir() / "race_controller.yaml")}
+    assert set(DEFAULT_SPACES) == set(STRATEGIES)
+    for strategy, space in DEFAULT_SPACES.items():
+        for key, (lo, hi) in space.items():
+            assert key.startswith(strategy + ".")
+            assert check_override("race_controller", key, lo) is None
+            assert check_override("race_controller", key, hi) is None
+            # the study starts from the flown values: they must lie inside the space
+            assert lo <= flown[key] <= hi, (key, flown[key])

@@ -42,6 +42,18 @@ DEFAULT_SPACES: dict[str, dict[str, tuple[float, float]]] = {
         "drone_frame.through_speed_mps": (0.2, 0.5),
         "drone_frame.t5_s": (3.0, 6.0),
     },
+    # the speed and how the path is tracked; the filter's noise figures stay (they describe the
+    # drone and the camera, not a preference)
+    "racing_line": {
+        "racing_line.max_speed_mps": (0.4, 1.2),
+        "racing_line.max_lateral_accel_mps2": (0.6, 2.0),
+        "racing_line.lead_s": (0.2, 0.8),
+        "racing_line.cross_track_gain": (0.5, 2.0),
+        "racing_line.sigma_k": (1.0, 3.0),
+        "racing_line.slow_zone_m": (0.6, 2.0),
+        "racing_line.straight_m": (0.3, 1.0),
+        "racing_line.yaw_gain": (0.6, 2.0),
+    },
 }
 
 
