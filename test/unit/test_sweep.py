@@ -187,6 +187,7 @@ def test_a_realism_setting_reaches_the_race(tmp_path) -> None:
     assert row["realism_set"] == {"camera_pitch_deg_range": [0, 0]}
     assert row["realism_drawn"]["camera_pitch_deg"] == 0.0
     assert row["track"] == "three_gates"  # a bare track name resolves under params/tracks
+    assert (row["result"], row["reason"]) == ("timeout", "timeout")  # 0.5 s: no gate yet
 
 
 def test_an_unknown_or_bad_realism_setting_is_exit_2(tmp_path, capsys) -> None:

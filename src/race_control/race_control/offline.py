@@ -65,6 +65,19 @@ class OfflineResult:
         return any(e["type"] == "crash" for e in self.events)
 
     @property
+    def why(self) -> str | None:
+        """Return why the race did not finish, worded as report.json's `reason`; None if it did."""
+        outcome = self.outcome
+        if outcome == "finished":
+            return None
+        if outcome == "crashed":
+            crash = next(e for e in self.events if e["type"] == "crash")
+            return f"crash: {crash.get('reason', 'unknown')}"
+        if outcome == "timeout":
+            return "timeout"
+        return self.reason or "the race ended before every gate was passed"
+
+    @property
     def outcome(self) -> str:
         """Return finished, crashed, timeout or done (stopped short), as in report.json."""
         if any(e["type"] == "finished" for e in self.events):

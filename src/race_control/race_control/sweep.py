@@ -141,7 +141,7 @@ def run_race(spec: RaceSpec) -> dict[str, Any]:
         lap_time_s=result.lap_time_s,
         sim_s=round(result.sim_s, 3),
         wall_s=round(result.wall_s, 3),
-        reason=result.reason,
+        reason=result.why,
         realism_drawn=result.realism_drawn,
         estimate_error_m=(None if result.estimate_error_m is None
                           else round(result.estimate_error_m, 4)),
