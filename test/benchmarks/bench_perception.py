@@ -61,6 +61,10 @@ import time
 import cv2
 import numpy as np
 
+from tello_sim.channel import VideoChannel
+from tello_sim.command_path import Attitude
+from tello_sim.reality import draw, preset, RealismConfig, RealityDraw
+
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "src" / "gate_perception"))
 sys.path.insert(0, str(REPO / "test"))
@@ -72,9 +76,6 @@ from real_photos import load_all as load_photos  # noqa: E402
 from tello_common.calibration import load_calibration  # noqa: E402
 from tello_common.track import load_track  # noqa: E402
 from tello_sim.camera import CameraRenderer, gate_pose_in_optical, world_to_optical  # noqa: E402
-from tello_sim.channel import VideoChannel  # noqa: E402
-from tello_sim.command_path import Attitude  # noqa: E402
-from tello_sim.reality import draw, preset, RealismConfig, RealityDraw  # noqa: E402
 
 TRACK = REPO / "params" / "tracks" / "three_gates.yaml"
 CAMERA = REPO / "params" / "camera" / "tello_960x720.yaml"
