@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+import sys
 from types import SimpleNamespace
 
 import numpy as np
@@ -22,6 +23,7 @@ def _load_bench():
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_perception.py"
     spec = importlib.util.spec_from_file_location("bench_perception", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
