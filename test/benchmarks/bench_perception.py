@@ -43,8 +43,9 @@ decoded frame detected (a P-frame, as most frames of a real stream); an extra co
 same poses with the nominal camera, to separate the calibration mismatch from the codec.
 
     nice -n 19 .venv/bin/python test/benchmarks/bench_perception.py [--quick]
-        [--realism real|ideal] [--seed N]
-writes out/bench/perception.json (and out/bench/perception_quick.json for --quick).
+        [--realism real|ideal] [--seed N] [--skip sequence|accuracy|photos ...]
+writes out/bench/perception.json (perception_quick.json for --quick, _ideal under ideal, and
+the parts run appended when some are skipped). Each part prints its table when it is done.
 """
 
 from __future__ import annotations
@@ -84,6 +85,7 @@ PRESETS = ("daylight", "artificial")
 PAPER_MM = {"x": 14.91, "y": 6.27, "z": 10.18}
 PAPER_DEG = {"roll": 3.14, "pitch": 1.41, "yaw": 1.18}
 RATE_HZ = 30.0
+PARTS = ("sequence", "accuracy", "photos")
 BURST_FRAMES = 5  # part 2 under real: the detected frame is the 5th of a static burst (P-frame)
 #: what the frames depend on besides the script and the renderer: the realism chain's sources
 CHAIN_SOURCES = (
@@ -626,192 +628,226 @@ def main(argv: list[str]) -> int:
     ap.add_argument(
         "--seed", type=int, default=1, help="draws the unknowns under real (as tello-race sim)"
     )
+    ap.add_argument(
+        "--skip",
+        action="append",
+        default=[],
+        choices=PARTS,
+        help="leave a part out (repeatable); each part prints its table as soon as it is done",
+    )
     args = ap.parse_args(argv)
+    sys.stdout.reconfigure(line_buffering=True)  # a long run shows each part when done
     if args.seed < 0:
         ap.error(f"--seed must be a non-negative integer, got {args.seed}")
     track, calib = load_track(TRACK), load_calibration(CAMERA)
     k, dist = calib.camera_matrix, calib.distortion
     config = DetectorConfig()
     world = make_world(args.realism, args.seed, calib)
-    frames = render_sequence(track, calib, args.quick, world)
-    images = [
-        cv2.imread(str(f["image"]), cv2.IMREAD_COLOR) if f["image"] is not None else None
-        for f in frames
-    ]
     repeats = 2 if args.quick else 3
-
-    levers = [
-        ("paper pipeline (baseline)", None),
-        (
-            "+ subpix+edge corners, IPPE blend; default windows",
-            replace(
-                config,
-                tracking=False,
-                search_scale=1.0,
-                thresh_win_min=3,
-                thresh_win_max=23,
-                thresh_win_step=10,
-                min_marker_px=7.2,
-            ),
-        ),
-        (
-            "+ one tuned threshold window (5 px)",
-            replace(config, tracking=False, search_scale=1.0, min_marker_px=7.2),
-        ),
-        ("+ decimated search (x0.5), full-res re-read+refine", replace(config, tracking=False)),
-        ("+ ROI tracking: window search per marker", replace(config, direct_tracking=False)),
-        ("+ direct tracking: edges from prediction + bits (ours)", config),
-    ]
-    makers = {
-        name: (
-            (lambda: BaselineDetector(config, k, dist))
-            if cfg is None
-            else (lambda cfg=cfg: GateDetector(cfg, k, dist))
-        )
-        for name, cfg in levers
-    }
-    runs = run_sequences(makers, frames, images, track, repeats, world.config.h264_gop)
-    lever_rows = [(name, runs[name]) for name, _ in levers]
-    base, ours = runs[levers[0][0]], runs[levers[-1][0]]
-
-    acc = accuracy(track, calib, 40 if args.quick else 150, config, world)
-    photos = real_photos(repeats * 5)
-
-    speedup = base["ms_mean"] / ours["ms_mean"]
     w = world.as_report()
-    tilt = max(max(abs(f.get("pitch", 0.0)), abs(f.get("roll", 0.0))) for f in frames)
-    print(
-        f"\nRealism {world.name}, seed {world.seed}: render camera fx fy cx cy "
-        f"{w['render_calibration']['fx']:.1f} {w['render_calibration']['fy']:.1f} "
-        f"{w['render_calibration']['cx']:.1f} {w['render_calibration']['cy']:.1f} (the detectors' "
-        f"{k[0, 0]:.1f} {k[1, 1]:.1f} {k[0, 2]:.1f} {k[1, 2]:.1f}), mount pitch "
-        f"{w['camera_pitch_deg']:.1f} deg, largest tilt {math.degrees(tilt):.1f} deg"
-    )
-    print(
-        f"Sequence: {len(frames)} frames ({', '.join(PRESETS)}), {ours['frames_delivered']} "
-        f"delivered; {ours['eligible']} delivered with the target marker fully visible "
-        f"({ours['eligible_smeared']} of them after a lost datagram, before the next keyframe; "
-        f"{ours['eligible_dropped']} more not delivered: excluded); frames by visible markers "
-        f"{ours['frames_by_markers']}; best of {repeats} runs"
-    )
-    print(
-        f"{'detector / lever':<50} {'ms mean':>8} {'p50':>6} {'max':>6} "
-        f"{'none':>6} {'one':>6} {'several':>7} {'recall':>7}"
-    )
-    for name, r in lever_rows:
-        by = r["ms_by_markers"]
-        f = lambda v: f"{v:6.2f}" if v is not None else "     -"  # noqa: E731
-        print(
-            f"{name:<50} {r['ms_mean']:8.2f} {r['ms_p50']:6.2f} {r['ms_max']:6.2f} "
-            f"{f(by['none'])} {f(by['one'])} {f(by['several']):>7} {r['recall']:7.3f}"
-        )
-    print(f"speedup (mean ms baseline / ours): {speedup:.2f}x")
-    for label, key in (
-        ("recall, undelivered frames counted as misses", "recall_drops_as_misses"),
-        ("recall on frames after a lost datagram", "recall_smeared"),
-        ("recall on the other delivered frames", "recall_clean"),
-    ):
-        mine, theirs = ours[key], base[key]
-        if mine is not None and theirs is not None:
-            print(f"{label}: ours {mine:.3f}, paper pipeline {theirs:.3f}")
-    print(
-        "gate centre error along the sequence (correct detections, mean |x| |y| |z| mm): "
-        + "; ".join(
-            f"{name.split(':')[0].split(' (')[0]} {r['tracked_pose_mae_mm']}"
-            for name, r in (lever_rows[0], lever_rows[-2], lever_rows[-1])
-        )
-    )
-    print(
-        f"\nAccuracy vs ground truth: {acc['samples']} random poses 0.6-2.5 m, +-30 deg, "
-        f"both presets (detected: ours {acc['ours']['detected']}, "
-        f"baseline {acc['baseline']['detected']})"
-    )
-    variant_names = list(ACCURACY_VARIANTS) + ([NOMINAL_CAMERA] if NOMINAL_CAMERA in acc else [])
-    print(
-        f"{'mean abs error':<16} {'paper':>8} {'baseline':>9} {'ours':>8}   "
-        + "   ".join(f"ours, {n.split(' (')[0]}" for n in variant_names)
-    )
-    variants = [acc[n] for n in variant_names]
-    for ax in "xyz":
-        print(
-            f"{ax + ' (mm)':<16} {PAPER_MM[ax]:8.2f} {acc['baseline']['pose_mae_mm'][ax]:9.2f} "
-            f"{acc['ours']['pose_mae_mm'][ax]:8.2f}   "
-            + "   ".join(
-                f"{v['pose_mae_mm'][ax]:{len('ours, ' + n.split(' (')[0])}.2f}"
-                for n, v in zip(variant_names, variants)
-            )
-        )
-    for ax in ("roll", "pitch", "yaw"):
-        print(
-            f"{ax + ' (deg)':<16} {PAPER_DEG[ax]:8.2f} "
-            f"{acc['baseline']['angle_mae_deg'][ax]:9.2f} "
-            f"{acc['ours']['angle_mae_deg'][ax]:8.2f}   "
-            + "   ".join(
-                f"{v['angle_mae_deg'][ax]:{len('ours, ' + n.split(' (')[0])}.2f}"
-                for n, v in zip(variant_names, variants)
-            )
-        )
-
-    print(
-        f"\nReal photographs: {photos['ours']['photos']} photos, {photos['ours']['markers']} "
-        f"labelled markers, each detected from scratch, best of {repeats * 5} interleaved runs"
-    )
-    print(f"{'photo':<36} {'markers':>7} {'ours':>5} {'paper':>5} {'ms ours':>8} {'ms paper':>9}")
-    for mine, theirs in zip(photos["ours"]["per_photo"], photos["baseline"]["per_photo"]):
-        print(
-            f"{mine['photo']:<36} {mine['markers']:7d} {mine['found']:5d} {theirs['found']:5d} "
-            f"{mine['ms']:8.2f} {theirs['ms']:9.2f}"
-        )
-    for n, label in (("ours", "ours"), ("baseline", "paper pipeline")):
-        r = photos[n]
-        print(
-            f"{label}: recall {r['recall']:.3f}, false ids {r['false_ids']}, "
-            f"{r['ms_total']:.1f} ms for all photos"
-        )
-    print(
-        f"speed on the photos (ms paper / ours): "
-        f"{photos['baseline']['ms_total'] / photos['ours']['ms_total']:.2f}x"
-    )
-
-    result = {
+    result: dict = {
         "realism": w,
-        "frames": len(frames),
-        "ms_per_frame": {"ours": ours["ms_mean"], "baseline": base["ms_mean"]},
-        "speedup": speedup,
-        "recall": {"ours": ours["recall"], "baseline": base["recall"]},
-        "recall_drops_as_misses": {
-            "ours": ours["recall_drops_as_misses"],
-            "baseline": base["recall_drops_as_misses"],
-        },
-        "frames_delivered": ours["frames_delivered"],
-        "eligible": ours["eligible"],
-        "eligible_dropped": ours["eligible_dropped"],
-        "pose_mae_mm": acc["ours"]["pose_mae_mm"],
-        "angle_mae_deg": acc["ours"]["angle_mae_deg"],
         "quick": args.quick,
         "paper": {"pose_mae_mm": PAPER_MM, "angle_mae_deg": PAPER_DEG},
-        "baseline_accuracy": {
-            k2: acc["baseline"][k2] for k2 in ("pose_mae_mm", "angle_mae_deg", "detected")
-        },
-        "accuracy_samples": acc["samples"],
-        "accuracy_detected": acc["ours"]["detected"],
-        "accuracy_variants": {n: acc[n] for n in variant_names},
-        "detail": {"ours": ours, "baseline": base},
-        "real_photos": photos,
-        "levers": [
-            {
-                "lever": n,
-                "ms_mean": r["ms_mean"],
-                "ms_by_markers": r["ms_by_markers"],
-                "recall": r["recall"],
-                "tracked_pose_mae_mm": r["tracked_pose_mae_mm"],
-            }
-            for n, r in lever_rows
-        ],
     }
+    if "sequence" not in args.skip:
+        frames = render_sequence(track, calib, args.quick, world)
+        images = [
+            cv2.imread(str(f["image"]), cv2.IMREAD_COLOR) if f["image"] is not None else None
+            for f in frames
+        ]
+
+        levers = [
+            ("paper pipeline (baseline)", None),
+            (
+                "+ subpix+edge corners, IPPE blend; default windows",
+                replace(
+                    config,
+                    tracking=False,
+                    search_scale=1.0,
+                    thresh_win_min=3,
+                    thresh_win_max=23,
+                    thresh_win_step=10,
+                    min_marker_px=7.2,
+                ),
+            ),
+            (
+                "+ one tuned threshold window (5 px)",
+                replace(config, tracking=False, search_scale=1.0, min_marker_px=7.2),
+            ),
+            (
+                "+ decimated search (x0.5), full-res re-read+refine",
+                replace(config, tracking=False),
+            ),
+            ("+ ROI tracking: window search per marker", replace(config, direct_tracking=False)),
+            ("+ direct tracking: edges from prediction + bits (ours)", config),
+        ]
+        makers = {
+            name: (
+                (lambda: BaselineDetector(config, k, dist))
+                if cfg is None
+                else (lambda cfg=cfg: GateDetector(cfg, k, dist))
+            )
+            for name, cfg in levers
+        }
+        runs = run_sequences(makers, frames, images, track, repeats, world.config.h264_gop)
+        lever_rows = [(name, runs[name]) for name, _ in levers]
+        base, ours = runs[levers[0][0]], runs[levers[-1][0]]
+
+        speedup = base["ms_mean"] / ours["ms_mean"]
+        tilt = max(max(abs(f.get("pitch", 0.0)), abs(f.get("roll", 0.0))) for f in frames)
+        print(
+            f"\nRealism {world.name}, seed {world.seed}: render camera fx fy cx cy "
+            f"{w['render_calibration']['fx']:.1f} {w['render_calibration']['fy']:.1f} "
+            f"{w['render_calibration']['cx']:.1f} {w['render_calibration']['cy']:.1f} "
+            "(the detectors' "
+            f"{k[0, 0]:.1f} {k[1, 1]:.1f} {k[0, 2]:.1f} {k[1, 2]:.1f}), mount pitch "
+            f"{w['camera_pitch_deg']:.1f} deg, largest tilt {math.degrees(tilt):.1f} deg"
+        )
+        print(
+            f"Sequence: {len(frames)} frames ({', '.join(PRESETS)}), {ours['frames_delivered']} "
+            f"delivered; {ours['eligible']} delivered with the target marker fully visible "
+            f"({ours['eligible_smeared']} of them after a lost datagram, before the next "
+            "keyframe; "
+            f"{ours['eligible_dropped']} more not delivered: excluded); frames by visible markers "
+            f"{ours['frames_by_markers']}; best of {repeats} runs"
+        )
+        print(
+            f"{'detector / lever':<50} {'ms mean':>8} {'p50':>6} {'max':>6} "
+            f"{'none':>6} {'one':>6} {'several':>7} {'recall':>7}"
+        )
+        for name, r in lever_rows:
+            by = r["ms_by_markers"]
+            f = lambda v: f"{v:6.2f}" if v is not None else "     -"  # noqa: E731
+            print(
+                f"{name:<50} {r['ms_mean']:8.2f} {r['ms_p50']:6.2f} {r['ms_max']:6.2f} "
+                f"{f(by['none'])} {f(by['one'])} {f(by['several']):>7} {r['recall']:7.3f}"
+            )
+        print(f"speedup (mean ms baseline / ours): {speedup:.2f}x")
+        for label, key in (
+            ("recall, undelivered frames counted as misses", "recall_drops_as_misses"),
+            ("recall on frames after a lost datagram", "recall_smeared"),
+            ("recall on the other delivered frames", "recall_clean"),
+        ):
+            mine, theirs = ours[key], base[key]
+            if mine is not None and theirs is not None:
+                print(f"{label}: ours {mine:.3f}, paper pipeline {theirs:.3f}")
+        print(
+            "gate centre error along the sequence (correct detections, mean |x| |y| |z| mm): "
+            + "; ".join(
+                f"{name.split(':')[0].split(' (')[0]} {r['tracked_pose_mae_mm']}"
+                for name, r in (lever_rows[0], lever_rows[-2], lever_rows[-1])
+            )
+        )
+        result.update(
+            {
+                "frames": len(frames),
+                "ms_per_frame": {"ours": ours["ms_mean"], "baseline": base["ms_mean"]},
+                "speedup": speedup,
+                "recall": {"ours": ours["recall"], "baseline": base["recall"]},
+                "recall_drops_as_misses": {
+                    "ours": ours["recall_drops_as_misses"],
+                    "baseline": base["recall_drops_as_misses"],
+                },
+                "frames_delivered": ours["frames_delivered"],
+                "eligible": ours["eligible"],
+                "eligible_dropped": ours["eligible_dropped"],
+                "detail": {"ours": ours, "baseline": base},
+                "levers": [
+                    {
+                        "lever": n,
+                        "ms_mean": r["ms_mean"],
+                        "ms_by_markers": r["ms_by_markers"],
+                        "recall": r["recall"],
+                        "tracked_pose_mae_mm": r["tracked_pose_mae_mm"],
+                    }
+                    for n, r in lever_rows
+                ],
+            }
+        )
+
+    if "accuracy" not in args.skip:
+        acc = accuracy(track, calib, 40 if args.quick else 150, config, world)
+        print(
+            f"\nAccuracy vs ground truth: {acc['samples']} random poses 0.6-2.5 m, +-30 deg, "
+            f"both presets (detected: ours {acc['ours']['detected']}, "
+            f"baseline {acc['baseline']['detected']})"
+        )
+        variant_names = list(ACCURACY_VARIANTS) + (
+            [NOMINAL_CAMERA] if NOMINAL_CAMERA in acc else []
+        )
+        print(
+            f"{'mean abs error':<16} {'paper':>8} {'baseline':>9} {'ours':>8}   "
+            + "   ".join(f"ours, {n.split(' (')[0]}" for n in variant_names)
+        )
+        variants = [acc[n] for n in variant_names]
+        for ax in "xyz":
+            print(
+                f"{ax + ' (mm)':<16} {PAPER_MM[ax]:8.2f} "
+                f"{acc['baseline']['pose_mae_mm'][ax]:9.2f} "
+                f"{acc['ours']['pose_mae_mm'][ax]:8.2f}   "
+                + "   ".join(
+                    f"{v['pose_mae_mm'][ax]:{len('ours, ' + n.split(' (')[0])}.2f}"
+                    for n, v in zip(variant_names, variants)
+                )
+            )
+        for ax in ("roll", "pitch", "yaw"):
+            print(
+                f"{ax + ' (deg)':<16} {PAPER_DEG[ax]:8.2f} "
+                f"{acc['baseline']['angle_mae_deg'][ax]:9.2f} "
+                f"{acc['ours']['angle_mae_deg'][ax]:8.2f}   "
+                + "   ".join(
+                    f"{v['angle_mae_deg'][ax]:{len('ours, ' + n.split(' (')[0])}.2f}"
+                    for n, v in zip(variant_names, variants)
+                )
+            )
+
+        result.update(
+            {
+                "pose_mae_mm": acc["ours"]["pose_mae_mm"],
+                "angle_mae_deg": acc["ours"]["angle_mae_deg"],
+                "baseline_accuracy": {
+                    k2: acc["baseline"][k2] for k2 in ("pose_mae_mm", "angle_mae_deg", "detected")
+                },
+                "accuracy_samples": acc["samples"],
+                "accuracy_detected": acc["ours"]["detected"],
+                "accuracy_variants": {n: acc[n] for n in variant_names},
+            }
+        )
+
+    if "photos" not in args.skip:
+        photos = real_photos(repeats * 5)
+        print(
+            f"\nReal photographs: {photos['ours']['photos']} photos, {photos['ours']['markers']} "
+            f"labelled markers, each detected from scratch, best of {repeats * 5} interleaved runs"
+        )
+        print(
+            f"{'photo':<36} {'markers':>7} {'ours':>5} {'paper':>5} {'ms ours':>8} {'ms paper':>9}"
+        )
+        for mine, theirs in zip(photos["ours"]["per_photo"], photos["baseline"]["per_photo"]):
+            print(
+                f"{mine['photo']:<36} {mine['markers']:7d} {mine['found']:5d} "
+                f"{theirs['found']:5d} "
+                f"{mine['ms']:8.2f} {theirs['ms']:9.2f}"
+            )
+        for n, label in (("ours", "ours"), ("baseline", "paper pipeline")):
+            r = photos[n]
+            print(
+                f"{label}: recall {r['recall']:.3f}, false ids {r['false_ids']}, "
+                f"{r['ms_total']:.1f} ms for all photos"
+            )
+        print(
+            f"speed on the photos (ms paper / ours): "
+            f"{photos['baseline']['ms_total'] / photos['ours']['ms_total']:.2f}x"
+        )
+
+        result["real_photos"] = photos
+
     OUT.mkdir(parents=True, exist_ok=True)
     name = "perception" + ("_ideal" if world.name == "ideal" else "")
     name += "_quick" if args.quick else ""
+    if args.skip:  # a partial run does not overwrite the whole one
+        name += "_" + "_".join(part for part in PARTS if part not in args.skip)
     (OUT / f"{name}.json").write_text(json.dumps(result, indent=2))
     print(f"\nwrote {OUT / f'{name}.json'}")
     return 0
