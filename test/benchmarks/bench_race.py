@@ -524,6 +524,85 @@ def attribute(failed: list[dict], out: Path, jobs: int, timeout_s: float) -> lis
     return rows
 
 
+def ablate(
+    strategies, tracks, lightings, seeds, out: Path, jobs: int, timeout_s: float
+) -> list[dict]:
+    """Fly the kind world with a bar hit ending the race, then with one real effect added.
+
+    One arm per effect (EFFECTS' fields set to the `real` preset's values on top of `ideal`),
+    every strategy x track x lighting x seed in each: the gates each effect costs on its own,
+    over many seeds (one failed race re-flown with an effect off is chaotic: any change of the
+    world re-rolls everything after it).
+    """
+    from race_control.sweep import Matrix, run_sweep
+    from tello_sim.reality import REAL
+
+    def real_value(name: str):
+        v = getattr(REAL, name)
+        return list(v) if isinstance(v, tuple) else v
+
+    arms = {"none (ideal, a bar hit ends the race)": {}}
+    arms.update({e: {f: real_value(f) for f in fields} for e, fields in EFFECTS.items()})
+    specs, arm_of = [], {}
+    for arm, settings in arms.items():
+        matrix = Matrix(
+            strategies=strategies,
+            tracks=[_track_file(t) for t in tracks],
+            lightings=lightings,
+            realisms=("ideal",),
+            seeds=seeds,
+            timeout_s=timeout_s,
+            realism_set={"collision_ends_race": True, **settings},
+        )
+        for spec in matrix.races():
+            specs.append(spec)
+            arm_of[spec.key()] = arm
+    run = run_sweep(_Specs(specs), out, jobs=jobs)
+    rows = []
+    for arm in arms:
+        for strategy in strategies:
+            for lighting in lightings:
+                sel = [
+                    r
+                    for r in run.rows
+                    if arm_of.get(r["key"]) == arm
+                    and r["strategy"] == strategy
+                    and r["lighting"] == lighting
+                ]
+                total = sum(r.get("gates_total", 0) for r in sel)
+                passed = sum(r.get("gates_passed", 0) for r in sel)
+                rows.append(
+                    {
+                        "effect": arm,
+                        "strategy": strategy,
+                        "lighting": lighting,
+                        "races": len(sel),
+                        "gates_passed_pct": round(100.0 * passed / total, 1) if total else None,
+                        "crashed": sum(r["result"] == "crashed" for r in sel),
+                        "finished": sum(r["result"] == "finished" for r in sel),
+                    }
+                )
+    return rows
+
+
+def print_ablation(rows: list[dict]) -> None:
+    """Print gates passed per effect (rows) and strategy x lighting (columns)."""
+    cols = sorted({(r["strategy"], r["lighting"]) for r in rows})
+    head = f"{'the kind world plus':<40}"
+    head += "".join(f"{s[:11] + ' ' + li[:5]:>19}" for s, li in cols)
+    print("\ngates passed % (crashed races) with one effect of the real world on its own:")
+    print(head)
+    print("-" * len(head))
+    for effect in dict.fromkeys(r["effect"] for r in rows):
+        line = f"{effect:<40}"
+        for c in cols:
+            r = next(
+                x for x in rows if x["effect"] == effect and (x["strategy"], x["lighting"]) == c
+            )
+            line += f"{r['gates_passed_pct']:>13} ({r['crashed']:>2}/{r['races']:<2})"
+        print(line)
+
+
 class _Specs:
     """A Matrix-like list of race specs (run_sweep needs only `races()`)."""
 
@@ -592,6 +671,12 @@ def main(argv=None) -> int:
         help="re-fly up to N failed races per strategy and lighting under real with one "
         "effect off at a time, to say which effect cost the gates",
     )
+    p.add_argument(
+        "--ablate",
+        action="store_true",
+        help="instead of the matrix: the kind world with each effect of the real one added "
+        "alone (every strategy, track, lighting and seed), the gates each effect costs",
+    )
     p.add_argument("--realtime-factor", type=float, default=1.0)
     p.add_argument("--timeout", type=float, default=120.0, help="sim seconds per race")
     p.add_argument("--out", default=str(REPO / "out" / "bench"))
@@ -633,6 +718,21 @@ def main(argv=None) -> int:
         "cpu_count": os.cpu_count(),
     }
     doc: dict = {"config": config}
+    if a.ablate:
+        rows = ablate(
+            strategies,
+            tracks,
+            lightings,
+            seeds,
+            out / ("race_ablation_quick" if a.quick else "race_ablation"),
+            a.jobs or os.cpu_count() or 1,
+            a.timeout,
+        )
+        print_ablation(rows)
+        path = out / ("race_ablation_quick.json" if a.quick else "race_ablation.json")
+        path.write_text(json.dumps({"config": config, "ablation": rows}, indent=2) + "\n")
+        print(f"wrote {path}")
+        return 0
 
     def write(races: list[dict]) -> None:
         rows = summarise(races)
