@@ -274,7 +274,7 @@ def summarise(races: list[dict]) -> list[dict]:
                 "lap_time_s_median": _med(laps),
                 "lap_time_s_min": min(laps) if laps else None,
                 "lap_time_s_max": max(laps) if laps else None,
-                "paper_lap_time_s": PAPER_LAP_S[strategy]
+                "paper_lap_time_s": PAPER_LAP_S.get(strategy)
                 if track in ("three_gates", "ALL")
                 else None,
                 "paper_gates_passed_pct": PAPER_PASS_PCT.get((strategy, lighting)),
@@ -303,7 +303,7 @@ def print_table_iii(rows: list[dict]) -> None:
         line = (
             f"{strategy:<12}{lighting:<11}{fmt(PAPER_PASS_PCT.get((strategy, lighting)), 13)}"
             f"{fmt(PAPER_COLLISION_PCT.get((strategy, lighting)), 6)}"
-            f"{fmt(PAPER_LAP_S[strategy], 6, 1)}"
+            f"{fmt(PAPER_LAP_S.get(strategy), 6, 1)}"
         )
         for w in worlds:
             r = cells.get((w, strategy, lighting))
