@@ -23,6 +23,17 @@ against the protocol, over real sockets.
              calibration mismatch, crash on a bar hit, per-frame latency and burst loss on the
              video datagrams; the stream itself is real H.264 already, and the rc rate is the
              driver's own. ideal is the kind world the integration tests fly.
+--realism-set KEY=VALUE  (repeatable) one field of that world, named and checked as the ROS
+             sim's `realism.<field>` parameters (e.g. fault_freeze_stream_s=60). Every effect
+             and fault acts on what goes over UDP: frames dropped (frame_drop,
+             fault_frame_drop_pct) are not sent, a frozen stream sends no video datagram, a
+             latency spike holds the frames back, and the state datagrams stop at
+             fault_telemetry_stop_at_s.
+--fault-clock start|takeoff  what the fault_* times count from: the emulator's start (as the
+             ROS sim) or the first takeoff (default: how long the host stack takes to start
+             is wall time here, so a fault timed from the start strikes at no particular point
+             of the race)
+--video-log FILE  one JSON line per video frame sent: {"mono": monotonic_s, "datagrams": n}
 """
 
 from __future__ import annotations
@@ -48,7 +59,7 @@ from tello_common.paths import default_camera_file, resolve_param_path
 from tello_common.track import load_track, TrackError
 
 from .emulator_protocol import SdkProtocol
-from .reality import preset, PRESETS
+from .reality import overrides_from_text, preset, PRESETS, with_overrides
 from .world import LIGHTINGS, SimConfig, SimWorld
 
 _log = logging.getLogger("tello_emulator")
@@ -112,8 +123,37 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default="real",
         help="the world: real (a Tello as it is) or ideal (the kind test world)",
     )
+    ap.add_argument(
+        "--realism-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="one realism field (as the sim node's realism.<field>); repeatable",
+    )
+    ap.add_argument(
+        "--fault-clock",
+        choices=("start", "takeoff"),
+        default="takeoff",
+        help="the fault_* times count from the emulator's start or from the first takeoff",
+    )
+    ap.add_argument(
+        "--repeat-limit",
+        type=float,
+        default=0.25,
+        help="s: the stream repeats the newest render at most this long after it came; "
+        "longer without one (a freeze, a latency spike) it sends nothing",
+    )
+    ap.add_argument("--video-log", type=Path, help="JSON lines of every video frame sent")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
+    if not (math.isfinite(args.repeat_limit) and 0 < args.repeat_limit <= 10):
+        ap.error("--repeat-limit must be within (0, 10] s")
+    try:
+        args.realism_config = with_overrides(
+            preset(args.realism), overrides_from_text(args.realism_set)
+        )
+    except ValueError as exc:  # ConfigError too: the reason names the field
+        ap.error(f"--realism-set: {exc}")
     for name in ("command_port", "state_port", "video_port"):
         if not 1 <= getattr(args, name) <= 65535:
             ap.error(f"--{name.replace('_', '-')} must be a UDP port 1..65535")
@@ -172,9 +212,15 @@ class Emulator:
             noise=not args.no_noise,
         )
         # the driver samples rc itself and the stream is real H.264 here: the world models the
-        # rest, and the streamer loses datagrams with the same burst model
-        self.realism = replace(preset(args.realism), rc_rate_hz=0.0, h264=False, frame_drop=0.0)
+        # rest (frame drops and faults included: a dropped frame is not sent), and the streamer
+        # loses datagrams with the same burst model
+        self.realism = replace(args.realism_config, rc_rate_hz=0.0, h264=False)
         self.world = SimWorld(self.track, calibration, config, self.realism, args.realism)
+        self._fault_clock_waits = args.fault_clock == "takeoff"
+        if self._fault_clock_waits:
+            self.world.fault_origin_s = math.inf  # no fault before the takeoff
+        if args.realism_set:
+            _log.info(f"realism {args.realism} with {', '.join(args.realism_set)}")
         if self.video_enabled:
             _ = self.world.renderer  # build it now (~1-2 s), not while the first command waits
         self.protocol = SdkProtocol(self.world)
@@ -195,6 +241,7 @@ class Emulator:
         self.out_sock.bind((args.bind, 0))
         self.log = _JsonLines(args.log)
         self.events = _JsonLines(args.events)
+        self.video_log = _JsonLines(args.video_log)
         self.host_ip: str | None = None
         self.streaming = False
         self.video = None
@@ -224,8 +271,25 @@ class Emulator:
                 fps=self.args.fps,
                 stamp_frames=self.args.stamp_frames,
                 loss=loss,
+                max_repeat_s=self.args.repeat_limit,
+                on_sent=self._on_frame_sent,
             )
         self.video.set_target((self.host_ip, self.args.video_port))
+
+    def _on_frame_sent(self, datagrams: int) -> None:
+        """Log one video frame sent (the streamer's thread)."""
+        self.video_log.write({"mono": time.monotonic(), "datagrams": datagrams})
+
+    def _submit_frames(self) -> None:
+        """Hand the newest released frame to the streamer; a dropped one withdraws the last."""
+        frames = self.world.pop_frames()
+        if not frames or self.video is None or not self.streaming:
+            return
+        image = frames[-1].image  # None: dropped (frame_drop, fault_frame_drop_pct)
+        if image is not None:
+            self.video.submit(image)
+        else:
+            self.video.drop()
 
     def _receive(self) -> tuple[bytes, tuple[str, int], float]:
         """One datagram, its sender and when the kernel received it (wall clock)."""
@@ -306,19 +370,17 @@ class Emulator:
                     # wall time elapsed, capped so a stall (load) does not become a jump
                     self.world.step(min(now - last, 0.1) * rtf)
                     last = now
+                    airborne = self.world.state.status in ("taking_off", "flying")
+                    if self._fault_clock_waits and airborne:
+                        self._fault_clock_waits = False
+                        self.world.start_fault_clock()
+                        _log.info(f"fault clock started at takeoff (sim {self.world.t:.2f} s)")
                     for text, address in self.protocol.poll():
                         self._reply(text, address)
                     for event in self.world.pop_events():
                         self.events.write(event)
                         _log.info(f"event {event}")
-                    frames = self.world.pop_frames()
-                    if (
-                        frames
-                        and self.video is not None
-                        and self.streaming
-                        and frames[-1].image is not None
-                    ):
-                        self.video.submit(frames[-1].image)
+                    self._submit_frames()
                 if self.host_ip is not None and now >= next_state and self.world.telemetry_alive():
                     next_state = max(next_state + STATE_PERIOD_S, now)
                     try:
@@ -339,12 +401,14 @@ class Emulator:
             self.out_sock.close()
             self.log.close()
             self.events.close()
+            self.video_log.close()
             video = ""
             if self.video is not None:
                 v = self.video
                 video = (
                     f"; video {v.frames_sent} frames sent ({v.frames_repeated} repeats, "
-                    f"{v.frames_late} late), encode "
+                    f"{v.frames_late} late, {v.frames_dropped} dropped, stopped "
+                    f"{v.frames_stale} times), encode "
                     f"{1000 * v.encode_time_s / max(1, v.frames_sent):.1f} ms/frame"
                 )
             _log.info(f"stopped; drone {self.world.state.status}{video}")

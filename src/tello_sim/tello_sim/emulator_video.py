@@ -19,6 +19,7 @@ import logging
 import socket
 import threading
 import time
+from typing import Callable
 
 import numpy as np
 
@@ -100,6 +101,12 @@ class VideoStreamer:
     Every 1/fps it encodes the newest image handed in (again, if the sim has not rendered a new one
     since: the renderer may run slower than the stream, e.g. --render-rate on a loaded machine) and
     sends it. Nothing is queued, so encoding can never make the stream lag behind the sim.
+
+    An image is repeated for at most `max_repeat_s` after it was handed in: a stream whose
+    frames stop coming (a frozen camera, frames held back by a latency spike) sends nothing,
+    as a real one does, instead of the last picture with fresh stamps. `drop()` withdraws the
+    newest image: the frame was lost, nothing goes out until the next one. `on_sent(n)` is
+    called (the streamer's thread) after each frame with the number of datagrams sent.
     """
 
     def __init__(
@@ -110,6 +117,8 @@ class VideoStreamer:
         stamp_frames: bool = False,
         max_datagram: int = MAX_DATAGRAM,
         loss=None,
+        max_repeat_s: float = float("inf"),
+        on_sent: Callable[[int], None] | None = None,
     ) -> None:
         self._sock = sock
         self._encoder = encoder
@@ -119,12 +128,17 @@ class VideoStreamer:
         self.loss = loss  # channel.GilbertElliottLoss or None: WiFi bursts
         self._cond = threading.Condition()
         self._image: np.ndarray | None = None
+        self._image_t = 0.0  # time.monotonic() when the image was handed in
         self._fresh = False
+        self.max_repeat_s = max_repeat_s
+        self.on_sent = on_sent
         self._target: tuple[str, int] | None = None
         self._stop = False
         self.frames_sent = 0
         self.frames_repeated = 0
         self.frames_late = 0
+        self.frames_dropped = 0  # withdrawn by drop()
+        self.frames_stale = 0  # times the stream stopped: the image older than max_repeat_s
         self.bytes_sent = 0
         self.encode_time_s = 0.0
         self._thread = threading.Thread(target=self._run, name="emulator-video", daemon=True)
@@ -136,9 +150,18 @@ class VideoStreamer:
             self._cond.notify()
 
     def submit(self, image: np.ndarray) -> None:
+        """Hand in the newest image; it goes out at the next frame time."""
         with self._cond:
             self._image = image
+            self._image_t = time.monotonic()
             self._fresh = True
+
+    def drop(self) -> None:
+        """Withdraw the newest image (the frame is lost): nothing goes out until the next one."""
+        with self._cond:
+            self._image = None
+            self._fresh = False
+            self.frames_dropped += 1
 
     def _run(self) -> None:
         next_t = time.monotonic()
@@ -155,6 +178,11 @@ class VideoStreamer:
                     continue
                 image, target = self._image, self._target
                 if not self._fresh:
+                    if time.monotonic() - self._image_t > self.max_repeat_s:
+                        # the stream has stopped: wait for a new image, send nothing
+                        self._image = None
+                        self.frames_stale += 1
+                        continue
                     self.frames_repeated += 1
                 self._fresh = False
             next_t += self.period_s
@@ -172,6 +200,7 @@ class VideoStreamer:
         started = time.perf_counter()
         data = self._encoder.encode(image)
         self.encode_time_s += time.perf_counter() - started
+        sent = 0
         for chunk in packetise(data, self.max_datagram):
             if self.loss is not None and self.loss.lose():
                 continue  # lost over the air
@@ -181,7 +210,10 @@ class VideoStreamer:
                 _log.debug("video sendto %s failed: %s", target, exc)
                 break
             self.bytes_sent += len(chunk)
+            sent += 1
         self.frames_sent += 1
+        if self.on_sent is not None:
+            self.on_sent(sent)
 
     def close(self) -> None:
         with self._cond:

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from tello_common.calibration import CameraCalibration
-from tello_common.params import param
+from tello_common.params import check_values, ConfigError, param, specs_from_dataclass
 
 PRESETS = ("ideal", "real")
 
@@ -311,6 +311,37 @@ def realism_from_values(values: dict[str, Any]) -> RealismConfig:
             if given != table[name]:
                 overrides[name] = value
     return with_overrides(preset(str(values.get("realism", "real"))), overrides)
+
+
+def overrides_from_text(pairs: list[str]) -> dict[str, Any]:
+    """Return `KEY=VALUE` texts (the emulator's --realism-set) as checked field overrides.
+
+    KEY is a field name (with or without the `realism.` prefix the sim node's parameters
+    carry); VALUE is read as YAML (`0.5`, `true`, `[0.9, 1.1]`). Each value is checked against
+    the same table as the sim node's `realism.<field>` parameters (type, range), so a bad one
+    is refused with the same reason; cross-field checks are RealismConfig's, in
+    `with_overrides`. Raises ConfigError naming every bad pair.
+    """
+    import yaml
+
+    values: dict[str, Any] = {}
+    errors: list[str] = []
+    for text in pairs:
+        key, sep, raw = text.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            errors.append(f"realism override must be KEY=VALUE, got {text!r}")
+            continue
+        name = key if key.startswith("realism.") else f"realism.{key}"
+        try:
+            values[name] = yaml.safe_load(raw) if raw.strip() else raw
+        except yaml.YAMLError:
+            values[name] = raw  # the table's check names it as a value of the wrong type
+    if errors:
+        raise ConfigError("; ".join(errors))
+    specs = specs_from_dataclass(RealismConfig, "realism.")
+    checked = check_values(specs, values)  # the sim node's path: type, range, unknown names
+    return {name.removeprefix("realism."): checked[name] for name in values}
 
 
 def parameter_defaults(config: RealismConfig) -> dict[str, Any]:

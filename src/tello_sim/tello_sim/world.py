@@ -202,6 +202,9 @@ class SimWorld:
         self._rc_deadline_t = math.inf
         #: how often the watchdog centred the sticks
         self.rc_timeouts = 0
+        #: the sim time the fault_* times count from (0: the start, as the ROS sim node has it;
+        #: inf: not yet, no fault strikes)
+        self.fault_origin_s = 0.0
         self.referee.update(self.t, self.dynamics.state, False)
 
     # ----- commands (all stamped with the current sim time) ----------------------------------
@@ -339,9 +342,10 @@ class SimWorld:
         capture_t = self._next_capture_t()
         self._frame_index += 1
         r = self.realism
+        fault_t = capture_t - self.fault_origin_s  # the fault clock
         if (
             r.fault_freeze_stream_s > 0
-            and r.fault_freeze_at_s <= capture_t < r.fault_freeze_at_s + r.fault_freeze_stream_s
+            and r.fault_freeze_at_s <= fault_t < r.fault_freeze_at_s + r.fault_freeze_stream_s
         ):
             return  # the stream is frozen: this frame never arrives
         position, yaw = state.position.copy(), float(state.yaw_rad)
@@ -358,7 +362,7 @@ class SimWorld:
                 yaw_rate_radps=yaw_rate,
             )
         spike_end = r.fault_latency_spike_at_s + r.fault_latency_spike_duration_s
-        in_spike = r.fault_latency_spike_at_s <= capture_t < spike_end
+        in_spike = r.fault_latency_spike_at_s <= fault_t < spike_end
         spike = r.fault_latency_spike_s if in_spike else 0.0
         if self.latency is None:
             stamp = capture_t + self.config.image_latency_s + spike
@@ -433,7 +437,11 @@ class SimWorld:
     def telemetry_alive(self) -> bool:
         """Return False once the telemetry-stop fault has struck."""
         stop = self.realism.fault_telemetry_stop_at_s
-        return stop < 0 or self.t < stop
+        return stop < 0 or self.t - self.fault_origin_s < stop
+
+    def start_fault_clock(self) -> None:
+        """Count the fault_* times from now on (the emulator: from takeoff)."""
+        self.fault_origin_s = self.t
 
     def pop_events(self) -> list[dict]:
         events, self.events_pending = self.events_pending, []
