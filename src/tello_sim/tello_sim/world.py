@@ -377,11 +377,15 @@ class SimWorld:
             attitude=(pitch, roll),
             render=render,
         )
-        if render is not None and self.channel is not None:
+        if render is not None and self.channel is not None and self.realism.h264:
             # H.264 needs every frame, in order: rendering one first sends the older ones
             self._unsent.append(frame)
             frame.raw_render = render
             frame.render = partial(self._send_through, frame)
+        elif render is not None and self.channel is not None:
+            # drops only: each frame on its own, so one never used (the emulator streams the
+            # newest) is never rendered
+            frame.render = partial(self._drop_or_keep, render)
         self._frames_in_flight.append(frame)
 
     def _send_through(self, target: Frame) -> np.ndarray | None:
@@ -394,6 +398,10 @@ class SimWorld:
                 return image  # Frame.image stores it
             frame._image, frame.render = image, None
         return target._image
+
+    def _drop_or_keep(self, render: Callable[[], np.ndarray]) -> np.ndarray | None:
+        """Render one frame and pass it through the channel's drops (no H.264)."""
+        return self.channel.transmit(render(), self.realism.fault_frame_drop_pct)
 
     def next_release_t(self) -> float:
         """Return the sim time at which the next frame becomes available (its stamp).
