@@ -46,7 +46,8 @@ def fly(tmp_path: Path, ros_domain: int, processes, repo: Path, *emulator_args: 
         "--video-log", str(tmp_path / "video.jsonl"), *emulator_args,
     )
     processes.append(emulator)
-    assert wait_for(lambda: "Tello emulator on" in emulator.log_text(), 30.0), emulator.log_text()
+    # building the renderer takes 1-2 s, much longer on a loaded machine
+    assert wait_for(lambda: "Tello emulator on" in emulator.log_text(), 120.0), emulator.log_text()
     out = tmp_path / "race"
     argv = [
         sys.executable, "-m", "race_control.runner", "tello",
