@@ -128,24 +128,28 @@ class RecordingSocket:
         return len(data)
 
 
-def test_the_stream_stops_when_its_images_stop_and_a_dropped_frame_is_not_sent():
+def test_a_stalled_stream_and_a_dropped_frame_send_nothing():
     sock = RecordingSocket()
     frames: list[int] = []
-    streamer = VideoStreamer(sock, FakeEncoder(), fps=30.0, max_repeat_s=0.2,
-                             on_sent=frames.append)
+    streamer = VideoStreamer(sock, FakeEncoder(), fps=30.0,
+                             on_sent=lambda n, _t: frames.append(n))
     try:
         streamer.set_target(("127.0.0.1", 9))
         streamer.submit(np.zeros((720, 960, 3), np.uint8))
-        time.sleep(1.0)
-        # repeated for 0.2 s (about 7 frame times), then nothing: a frozen stream is silent
-        assert 3 <= len(frames) <= 10, frames
-        assert frames[0] == 3
-        quiet_from = sock.sent[-1]
-        time.sleep(0.3)
-        assert sock.sent[-1] == quiet_from
+        time.sleep(0.5)
+        # the newest render is repeated at the stream's rate (the renderer may be slower)
+        assert len(frames) >= 5 and frames[0] == 3, frames
+        streamer.stall()  # no frame is coming (a freeze): silence
+        time.sleep(0.1)
+        quiet_from = len(sock.sent)
+        time.sleep(0.4)
+        assert len(sock.sent) == quiet_from and streamer.stalls == 1
         streamer.submit(np.zeros((720, 960, 3), np.uint8))
         streamer.drop()  # the newest frame was lost: nothing goes out
-        time.sleep(0.3)
-        assert sock.sent[-1] == quiet_from and streamer.frames_dropped == 1
+        time.sleep(0.4)
+        assert len(sock.sent) == quiet_from and streamer.frames_dropped == 1
+        streamer.submit(np.zeros((720, 960, 3), np.uint8))
+        time.sleep(0.4)
+        assert len(sock.sent) > quiet_from  # a new frame: the stream is back
     finally:
         streamer.close()

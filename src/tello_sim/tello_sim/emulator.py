@@ -33,7 +33,8 @@ against the protocol, over real sockets.
              ROS sim) or the first takeoff (default: how long the host stack takes to start
              is wall time here, so a fault timed from the start strikes at no particular point
              of the race)
---video-log FILE  one JSON line per video frame sent: {"mono": monotonic_s, "datagrams": n}
+--video-log FILE  one JSON line per video frame sent: {"mono": monotonic_s, "t": the sim time
+             its image was released (a repeat: the same), "datagrams": n}
 """
 
 from __future__ import annotations
@@ -140,8 +141,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--repeat-limit",
         type=float,
         default=0.25,
-        help="s: the stream repeats the newest render at most this long after it came; "
-        "longer without one (a freeze, a latency spike) it sends nothing",
+        help="sim s: the stream repeats the newest render at most this long (at least two "
+        "render periods) after it came; longer without one (a freeze, a latency spike) it "
+        "sends nothing",
     )
     ap.add_argument("--video-log", type=Path, help="JSON lines of every video frame sent")
     ap.add_argument("--quiet", action="store_true")
@@ -245,6 +247,9 @@ class Emulator:
         self.host_ip: str | None = None
         self.streaming = False
         self.video = None
+        self._last_frame_t = 0.0  # sim time of the newest frame released to the stream
+        # a slow --render-rate releases a frame every 1/rate: that is no stall
+        self._repeat_limit_s = max(args.repeat_limit, 2.0 / args.render_rate)
         self._running = True
 
     def stop(self, *_args) -> None:
@@ -271,25 +276,36 @@ class Emulator:
                 fps=self.args.fps,
                 stamp_frames=self.args.stamp_frames,
                 loss=loss,
-                max_repeat_s=self.args.repeat_limit,
                 on_sent=self._on_frame_sent,
             )
         self.video.set_target((self.host_ip, self.args.video_port))
 
-    def _on_frame_sent(self, datagrams: int) -> None:
+    def _on_frame_sent(self, datagrams: int, release_t: float) -> None:
         """Log one video frame sent (the streamer's thread)."""
-        self.video_log.write({"mono": time.monotonic(), "datagrams": datagrams})
+        self.video_log.write(
+            {"mono": time.monotonic(), "t": round(release_t, 4), "datagrams": datagrams}
+        )
 
     def _submit_frames(self) -> None:
         """Hand the newest released frame to the streamer; a dropped one withdraws the last."""
         frames = self.world.pop_frames()
         if not frames or self.video is None or not self.streaming:
             return
+        self._last_frame_t = self.world.t
         image = frames[-1].image  # None: dropped (frame_drop, fault_frame_drop_pct)
         if image is not None:
-            self.video.submit(image)
+            self.video.submit(image, frames[-1].stamp_s)
         else:
             self.video.drop()
+
+    def _stall_if_no_frames(self) -> None:
+        """Silence the stream once no frame was released for --repeat-limit of sim time.
+
+        Sim time, as the faults are: a frozen or held-back stream goes quiet, while a starved
+        emulator (whose sim time slows down with it) keeps repeating its newest render.
+        """
+        if self.video is not None and self.world.t - self._last_frame_t > self._repeat_limit_s:
+            self.video.stall()
 
     def _receive(self) -> tuple[bytes, tuple[str, int], float]:
         """One datagram, its sender and when the kernel received it (wall clock)."""
@@ -381,6 +397,7 @@ class Emulator:
                         self.events.write(event)
                         _log.info(f"event {event}")
                     self._submit_frames()
+                    self._stall_if_no_frames()
                 if self.host_ip is not None and now >= next_state and self.world.telemetry_alive():
                     next_state = max(next_state + STATE_PERIOD_S, now)
                     try:
@@ -407,8 +424,8 @@ class Emulator:
                 v = self.video
                 video = (
                     f"; video {v.frames_sent} frames sent ({v.frames_repeated} repeats, "
-                    f"{v.frames_late} late, {v.frames_dropped} dropped, stopped "
-                    f"{v.frames_stale} times), encode "
+                    f"{v.frames_late} late, {v.frames_dropped} dropped, stalled "
+                    f"{v.stalls} times), encode "
                     f"{1000 * v.encode_time_s / max(1, v.frames_sent):.1f} ms/frame"
                 )
             _log.info(f"stopped; drone {self.world.state.status}{video}")

@@ -102,11 +102,12 @@ class VideoStreamer:
     since: the renderer may run slower than the stream, e.g. --render-rate on a loaded machine) and
     sends it. Nothing is queued, so encoding can never make the stream lag behind the sim.
 
-    An image is repeated for at most `max_repeat_s` after it was handed in: a stream whose
-    frames stop coming (a frozen camera, frames held back by a latency spike) sends nothing,
-    as a real one does, instead of the last picture with fresh stamps. `drop()` withdraws the
-    newest image: the frame was lost, nothing goes out until the next one. `on_sent(n)` is
-    called (the streamer's thread) after each frame with the number of datagrams sent.
+    `drop()` withdraws the newest image: the frame was lost, nothing goes out until the next
+    one; `stall()` does the same for a stream whose frames stopped coming (a frozen camera,
+    frames held back by a latency spike: the caller judges that on sim time), so it sends
+    nothing, as a real one does, instead of the last picture with fresh stamps. `on_sent(n)` is
+    called (the streamer's thread) after each frame with the number of datagrams sent and the
+    time handed in with the image.
     """
 
     def __init__(
@@ -117,8 +118,7 @@ class VideoStreamer:
         stamp_frames: bool = False,
         max_datagram: int = MAX_DATAGRAM,
         loss=None,
-        max_repeat_s: float = float("inf"),
-        on_sent: Callable[[int], None] | None = None,
+        on_sent: Callable[[int, float], None] | None = None,
     ) -> None:
         self._sock = sock
         self._encoder = encoder
@@ -128,9 +128,8 @@ class VideoStreamer:
         self.loss = loss  # channel.GilbertElliottLoss or None: WiFi bursts
         self._cond = threading.Condition()
         self._image: np.ndarray | None = None
-        self._image_t = 0.0  # time.monotonic() when the image was handed in
+        self._image_t = 0.0  # the caller's time of the image (the emulator: sim time)
         self._fresh = False
-        self.max_repeat_s = max_repeat_s
         self.on_sent = on_sent
         self._target: tuple[str, int] | None = None
         self._stop = False
@@ -138,7 +137,7 @@ class VideoStreamer:
         self.frames_repeated = 0
         self.frames_late = 0
         self.frames_dropped = 0  # withdrawn by drop()
-        self.frames_stale = 0  # times the stream stopped: the image older than max_repeat_s
+        self.stalls = 0  # times stall() silenced the stream
         self.bytes_sent = 0
         self.encode_time_s = 0.0
         self._thread = threading.Thread(target=self._run, name="emulator-video", daemon=True)
@@ -149,11 +148,11 @@ class VideoStreamer:
             self._target = target
             self._cond.notify()
 
-    def submit(self, image: np.ndarray) -> None:
-        """Hand in the newest image; it goes out at the next frame time."""
+    def submit(self, image: np.ndarray, t: float = 0.0) -> None:
+        """Hand in the newest image (`t`: its time, for on_sent); it goes out next frame time."""
         with self._cond:
             self._image = image
-            self._image_t = time.monotonic()
+            self._image_t = t
             self._fresh = True
 
     def drop(self) -> None:
@@ -162,6 +161,14 @@ class VideoStreamer:
             self._image = None
             self._fresh = False
             self.frames_dropped += 1
+
+    def stall(self) -> None:
+        """Stop repeating the newest image (no frame is coming): silence until the next one."""
+        with self._cond:
+            if self._image is not None:
+                self._image = None
+                self._fresh = False
+                self.stalls += 1
 
     def _run(self) -> None:
         next_t = time.monotonic()
@@ -176,22 +183,17 @@ class VideoStreamer:
                 if wait > 0:
                     self._cond.wait(wait)
                     continue
-                image, target = self._image, self._target
+                image, target, image_t = self._image, self._target, self._image_t
                 if not self._fresh:
-                    if time.monotonic() - self._image_t > self.max_repeat_s:
-                        # the stream has stopped: wait for a new image, send nothing
-                        self._image = None
-                        self.frames_stale += 1
-                        continue
                     self.frames_repeated += 1
                 self._fresh = False
             next_t += self.period_s
             if next_t < time.monotonic():  # behind (load): skip, never burst
                 self.frames_late += 1
                 next_t = time.monotonic() + self.period_s
-            self._send(image, target)
+            self._send(image, target, image_t)
 
-    def _send(self, image: np.ndarray, target: tuple[str, int]) -> None:
+    def _send(self, image: np.ndarray, target: tuple[str, int], image_t: float = 0.0) -> None:
         if self.stamp_frames:
             image = image.copy()
             # wall-clock microseconds at encode start (mod 2^48): the benchmark compares it with
@@ -213,7 +215,7 @@ class VideoStreamer:
             sent += 1
         self.frames_sent += 1
         if self.on_sent is not None:
-            self.on_sent(sent)
+            self.on_sent(sent, image_t)
 
     def close(self) -> None:
         with self._cond:
