@@ -9,13 +9,19 @@ fault times count from the takeoff (the emulator's --fault-clock default).
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 import re
+import select
+import socket
 import subprocess
 import sys
+import time
 
 import pytest
 from test_driver_emulator import events, Link, start_emulator, wait_for, wire
+
+from race_control.processes import start_process
 
 FAULT_AFTER_TAKEOFF_S = 6.0  # the approach to gate 0: after the climb, before the gate
 IMAGE_TIMEOUT_S = 0.7  # params/race_controller.yaml blind.image_timeout_s
@@ -30,11 +36,10 @@ def realism_set(**values) -> list[str]:
     return argv
 
 
-def video_frames(tmp_path: Path) -> list[float]:
-    """Return the emulator's send times (monotonic s) of every video frame."""
-    path = tmp_path / "video.jsonl"
+def sent_frames(path: Path) -> list[tuple[float, float]]:
+    """Return (monotonic s, sim release time of the image) of every video frame sent."""
     lines = path.read_text().splitlines() if path.exists() else []
-    return [json.loads(line)["mono"] for line in lines if line.endswith("}")]
+    return [(r["mono"], r["t"]) for r in (json.loads(x) for x in lines if x.endswith("}"))]
 
 
 def fly(tmp_path: Path, ros_domain: int, processes, repo: Path, *emulator_args: str):
@@ -77,10 +82,11 @@ def test_a_frozen_stream_over_udp_hovers_then_lands(tmp_path, ros_domain, proces
     assert race.returncode == 1, "not every gate can be passed blind\n" + detail
     assert report["reason"].startswith("blind"), report.get("reason")
     received = [(r["mono"], r["data"].strip()) for r in wire(tmp_path)]
-    takeoff = next(t for t, text in received if text == "takeoff")
-    last_frame = video_frames(tmp_path)[-1]  # the freeze lasts past the race: no frame after
-    # the stream stopped at the fault (the takeoff reply comes ~1-2 s after the command)
-    assert FAULT_AFTER_TAKEOFF_S - 0.3 < last_frame - takeoff < FAULT_AFTER_TAKEOFF_S + 1.0
+    origin = float(re.search(r"fault clock started at takeoff \(sim ([\d.]+) s\)",
+                             emulator.log_text()).group(1))
+    # the freeze lasts past the race: the last frame sent is the last one before the fault
+    last_frame, last_release_t = sent_frames(tmp_path / "video.jsonl")[-1]
+    assert FAULT_AFTER_TAKEOFF_S - 0.1 < last_release_t - origin < FAULT_AFTER_TAKEOFF_S + 0.01
     land = next(t for t, text in received if text == "land" and t > last_frame)
     rcs = [(t, text) for t, text in received if text.startswith("rc ") and last_frame < t < land]
     # the strategy flies on until the guard's image timeout, then rc 0 0 0 0 until the land
@@ -119,3 +125,85 @@ def test_twenty_percent_of_frames_dropped_over_udp_still_passes_the_gates(
     sent, dropped = int(match.group(1)), int(match.group(2))
     print(f"\nvideo: {sent} frames sent, {dropped} dropped ({dropped / (sent + dropped):.1%})")
     assert 0.15 < dropped / (sent + dropped) < 0.25
+
+
+def silence_before(frames: list[tuple[float, float]], release_t: float) -> float:
+    """Wall time without a video frame sent before the first frame released at >= release_t."""
+    i = next(i for i, (_, t) in enumerate(frames) if t >= release_t)
+    return frames[i][0] - frames[i - 1][0]
+
+
+def test_the_faults_on_the_wire(tmp_path):
+    """Without a driver: the video and state datagrams a client receives, around each fault.
+
+    Fault times are sim time; the emulator's video log maps them to the wall clock (sim time
+    runs slower than the wall on a loaded machine, so a silence only grows there).
+    """
+    link = Link.allocate()
+    log = tmp_path / "video.jsonl"
+    emulator = start_process(
+        "tello_emulator",
+        [sys.executable, "-m", "tello_sim.emulator", "--bind", link.drone_ip,
+         "--command-port", str(link.command_port), "--state-port", str(link.state_port),
+         "--video-port", str(link.video_port), "--realism", "ideal", "--render-rate", "15",
+         "--no-noise", "--video-log", str(log),
+         *realism_set(fault_latency_spike_at_s=2.0, fault_latency_spike_s=1.5,
+                      fault_latency_spike_duration_s=0.5, fault_freeze_at_s=6.0,
+                      fault_freeze_stream_s=2.0, fault_telemetry_stop_at_s=9.0)],
+        dict(os.environ, PYTHONUNBUFFERED="1"), log_dir=tmp_path,
+    )
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(3)]
+    command, state, video = socks
+    state_mono: list[float] = []
+    try:
+        command.bind(("127.0.0.1", 0))
+        state.bind(("127.0.0.1", link.state_port))
+        video.bind(("127.0.0.1", link.video_port))  # the stream goes somewhere, as to a driver
+        drone = (link.drone_ip, link.command_port)
+
+        def ask(text: str, timeout_s: float) -> str:
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:  # the emulator may still be starting
+                command.sendto(text.encode(), drone)
+                command.settimeout(1.0)
+                try:
+                    return command.recvfrom(1024)[0].decode()
+                except socket.timeout:
+                    continue
+            raise TimeoutError(text)
+
+        assert ask("command", 120.0) == "ok"
+        assert ask("streamon", 10.0) == "ok"
+        command.sendto(b"takeoff", drone)
+        assert wait_for(lambda: "fault clock started" in emulator.log_text(), 30.0)
+        origin = float(re.search(r"fault clock started at takeoff \(sim ([\d.]+) s\)",
+                                 emulator.log_text()).group(1))
+        deadline = time.monotonic() + 240.0
+        while time.monotonic() < deadline:  # until the stream shows sim 10.5 s after takeoff
+            ready, _, _ = select.select([state, video], [], [], 0.2)
+            for sock in ready:
+                sock.recvfrom(2048)
+                if sock is state:
+                    state_mono.append(time.monotonic())
+            frames = sent_frames(log)
+            if frames and frames[-1][1] > origin + 10.5:
+                break
+    finally:
+        for sock in socks:
+            sock.close()
+        emulator.stop()
+    frames = sent_frames(log)
+    assert frames and frames[-1][1] > origin + 10.5, emulator.log_text()
+    released = sorted({t - origin for _, t in frames})
+    # nothing released while the spike held the frames of [2, 2.5) s back 1.5 s, nor from
+    # the freeze: frames captured in [6, 8) s never arrive
+    assert not [t for t in released if 2.1 < t < 3.45 or 6.1 < t < 7.95], released
+    spike, freeze = silence_before(frames, origin + 3.45), silence_before(frames, origin + 7.95)
+    print(f"\nwire: {spike:.2f} s without video in the spike, {freeze:.2f} s in the freeze")
+    # the stream repeats its last image for 0.25 s (--repeat-limit), then is silent
+    assert spike > 1.5 - 0.25 - 0.15 and freeze > 2.0 - 0.25 - 0.15, (spike, freeze)
+    # the state: 10 Hz until the telemetry stops at 9 s sim, nothing after
+    mono_at = {round(t - origin, 2): m for m, t in frames}
+    stop_mono = next(m for t, m in sorted(mono_at.items()) if t >= 9.0)
+    assert max(state_mono) < stop_mono + 0.3, (max(state_mono), stop_mono)
+    assert [m for m in state_mono if m > stop_mono - 0.5], "the state stopped early"
