@@ -120,11 +120,11 @@ def test_twenty_percent_of_frames_dropped_over_udp_still_passes_the_gates(
     assert race.returncode == 0, detail
     assert emulator.stop() is not None
     # the fault acted: about a fifth of the rendered frames never went out
-    match = re.search(r"video (\d+) frames sent .* (\d+) dropped", emulator.log_text())
+    match = re.search(r"of (\d+) released (\d+) dropped", emulator.log_text())
     assert match, emulator.log_text()[-2000:]
-    sent, dropped = int(match.group(1)), int(match.group(2))
-    print(f"\nvideo: {sent} frames sent, {dropped} dropped ({dropped / (sent + dropped):.1%})")
-    assert 0.15 < dropped / (sent + dropped) < 0.25
+    released, dropped = int(match.group(1)), int(match.group(2))
+    print(f"\nvideo: of {released} frames released {dropped} dropped ({dropped / released:.1%})")
+    assert 0.15 < dropped / released < 0.25
 
 
 def silence_before(frames: list[tuple[float, float]], release_t: float) -> float:

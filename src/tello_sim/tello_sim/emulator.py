@@ -424,8 +424,8 @@ class Emulator:
                 v = self.video
                 video = (
                     f"; video {v.frames_sent} frames sent ({v.frames_repeated} repeats, "
-                    f"{v.frames_late} late, {v.frames_dropped} dropped, stalled "
-                    f"{v.stalls} times), encode "
+                    f"{v.frames_late} late; of {v.frames_submitted + v.frames_dropped} "
+                    f"released {v.frames_dropped} dropped; stalled {v.stalls} times), encode "
                     f"{1000 * v.encode_time_s / max(1, v.frames_sent):.1f} ms/frame"
                 )
             _log.info(f"stopped; drone {self.world.state.status}{video}")

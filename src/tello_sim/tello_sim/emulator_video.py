@@ -137,6 +137,7 @@ class VideoStreamer:
         self.frames_repeated = 0
         self.frames_late = 0
         self.frames_dropped = 0  # withdrawn by drop()
+        self.frames_submitted = 0  # images handed in by submit()
         self.stalls = 0  # times stall() silenced the stream
         self.bytes_sent = 0
         self.encode_time_s = 0.0
@@ -154,6 +155,7 @@ class VideoStreamer:
             self._image = image
             self._image_t = t
             self._fresh = True
+            self.frames_submitted += 1
 
     def drop(self) -> None:
         """Withdraw the newest image (the frame is lost): nothing goes out until the next one."""
