@@ -19,6 +19,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .estimate_error import median_error_m
+
 #: sim seconds the referee gets to see the last pass once the strategy is done (as race.py)
 DONE_GRACE_S = 1.0
 
@@ -40,16 +42,11 @@ class OfflineResult:
 
     @property
     def estimate_error_m(self) -> float | None:
-        """Median distance between the estimated and the true position over the race."""
-        if not self.estimate:
-            return None
-        truth = {round(t, 6): (x, y, z) for t, x, y, z in self.trajectory}
-        errors = [
-            float(np.linalg.norm(np.subtract(p, truth[round(t, 6)])))
-            for t, *p in self.estimate
-            if round(t, 6) in truth
-        ]
-        return float(np.median(errors)) if errors else None
+        """Median distance between the estimated and the true position over the race.
+
+        The definition report.json's `estimate.error_m.median` uses (estimate_error.py).
+        """
+        return median_error_m(self.estimate, self.trajectory)
 
     @property
     def gates_passed(self) -> int:
@@ -66,6 +63,19 @@ class OfflineResult:
     @property
     def crashed(self) -> bool:
         return any(e["type"] == "crash" for e in self.events)
+
+    @property
+    def why(self) -> str | None:
+        """Return why the race did not finish, worded as report.json's `reason`; None if it did."""
+        outcome = self.outcome
+        if outcome == "finished":
+            return None
+        if outcome == "crashed":
+            crash = next(e for e in self.events if e["type"] == "crash")
+            return f"crash: {crash.get('reason', 'unknown')}"
+        if outcome == "timeout":
+            return "timeout"
+        return self.reason or "the race ended before every gate was passed"
 
     @property
     def outcome(self) -> str:
@@ -89,6 +99,7 @@ def fly_offline(
     render: bool = True,
     gate_order: bool = True,
     realism: str = "ideal",
+    realism_set: Mapping[str, Any] | None = None,
 ) -> OfflineResult:
     from gate_perception.detector import DetectorConfig, GateDetector
     from gate_perception.track_geometry import geometry_from_track
@@ -97,7 +108,7 @@ def fly_offline(
     from tello_common.paths import default_camera_file, params_dir, resolve_param_path
     from tello_common.rc_mapping import twist_to_rc
     from tello_common.track import load_track
-    from tello_sim.reality import preset, PRESETS
+    from tello_sim.reality import preset, PRESETS, with_overrides
     from tello_sim.world import SimConfig, SimWorld
 
     from .estimator import telemetry_from_state
@@ -114,7 +125,7 @@ def fly_offline(
         track,
         calib,
         SimConfig(lighting=lighting, seed=seed, render=render),
-        preset(realism),
+        with_overrides(preset(realism), dict(realism_set or {})),
         realism,
     )
     if realism != "ideal":
@@ -214,10 +225,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=90.0)
     p.add_argument("--realism", default="real")
     p.add_argument("--param", action="append", default=[], help="k=v (YAML value)")
+    p.add_argument(
+        "--realism-set", action="append", default=[], help="realism field=v (YAML value)"
+    )
     a = p.parse_args(argv)
     import yaml
 
     params = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.param)}
+    realism_set = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.realism_set)}
     r = fly_offline(
         a.track,
         a.strategy,
@@ -226,6 +241,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=a.seed,
         timeout_s=a.timeout,
         realism=a.realism,
+        realism_set=realism_set,
     )
     err = r.estimate_error_m
     print(
