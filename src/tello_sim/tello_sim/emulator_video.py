@@ -19,6 +19,7 @@ import logging
 import socket
 import threading
 import time
+from typing import Callable
 
 import numpy as np
 
@@ -100,6 +101,13 @@ class VideoStreamer:
     Every 1/fps it encodes the newest image handed in (again, if the sim has not rendered a new one
     since: the renderer may run slower than the stream, e.g. --render-rate on a loaded machine) and
     sends it. Nothing is queued, so encoding can never make the stream lag behind the sim.
+
+    `drop()` withdraws the newest image: the frame was lost, nothing goes out until the next
+    one; `stall()` does the same for a stream whose frames stopped coming (a frozen camera,
+    frames held back by a latency spike: the caller judges that on sim time), so it sends
+    nothing, as a real one does, instead of the last picture with fresh stamps. `on_sent(n)` is
+    called (the streamer's thread) after each frame with the number of datagrams sent and the
+    time handed in with the image.
     """
 
     def __init__(
@@ -110,6 +118,7 @@ class VideoStreamer:
         stamp_frames: bool = False,
         max_datagram: int = MAX_DATAGRAM,
         loss=None,
+        on_sent: Callable[[int, float], None] | None = None,
     ) -> None:
         self._sock = sock
         self._encoder = encoder
@@ -119,12 +128,17 @@ class VideoStreamer:
         self.loss = loss  # channel.GilbertElliottLoss or None: WiFi bursts
         self._cond = threading.Condition()
         self._image: np.ndarray | None = None
+        self._image_t = 0.0  # the caller's time of the image (the emulator: sim time)
         self._fresh = False
+        self.on_sent = on_sent
         self._target: tuple[str, int] | None = None
         self._stop = False
         self.frames_sent = 0
         self.frames_repeated = 0
         self.frames_late = 0
+        self.frames_dropped = 0  # withdrawn by drop()
+        self.frames_submitted = 0  # images handed in by submit()
+        self.stalls = 0  # times stall() silenced the stream
         self.bytes_sent = 0
         self.encode_time_s = 0.0
         self._thread = threading.Thread(target=self._run, name="emulator-video", daemon=True)
@@ -135,10 +149,28 @@ class VideoStreamer:
             self._target = target
             self._cond.notify()
 
-    def submit(self, image: np.ndarray) -> None:
+    def submit(self, image: np.ndarray, t: float = 0.0) -> None:
+        """Hand in the newest image (`t`: its time, for on_sent); it goes out next frame time."""
         with self._cond:
             self._image = image
+            self._image_t = t
             self._fresh = True
+            self.frames_submitted += 1
+
+    def drop(self) -> None:
+        """Withdraw the newest image (the frame is lost): nothing goes out until the next one."""
+        with self._cond:
+            self._image = None
+            self._fresh = False
+            self.frames_dropped += 1
+
+    def stall(self) -> None:
+        """Stop repeating the newest image (no frame is coming): silence until the next one."""
+        with self._cond:
+            if self._image is not None:
+                self._image = None
+                self._fresh = False
+                self.stalls += 1
 
     def _run(self) -> None:
         next_t = time.monotonic()
@@ -153,7 +185,7 @@ class VideoStreamer:
                 if wait > 0:
                     self._cond.wait(wait)
                     continue
-                image, target = self._image, self._target
+                image, target, image_t = self._image, self._target, self._image_t
                 if not self._fresh:
                     self.frames_repeated += 1
                 self._fresh = False
@@ -161,9 +193,9 @@ class VideoStreamer:
             if next_t < time.monotonic():  # behind (load): skip, never burst
                 self.frames_late += 1
                 next_t = time.monotonic() + self.period_s
-            self._send(image, target)
+            self._send(image, target, image_t)
 
-    def _send(self, image: np.ndarray, target: tuple[str, int]) -> None:
+    def _send(self, image: np.ndarray, target: tuple[str, int], image_t: float = 0.0) -> None:
         if self.stamp_frames:
             image = image.copy()
             # wall-clock microseconds at encode start (mod 2^48): the benchmark compares it with
@@ -172,6 +204,7 @@ class VideoStreamer:
         started = time.perf_counter()
         data = self._encoder.encode(image)
         self.encode_time_s += time.perf_counter() - started
+        sent = 0
         for chunk in packetise(data, self.max_datagram):
             if self.loss is not None and self.loss.lose():
                 continue  # lost over the air
@@ -181,7 +214,10 @@ class VideoStreamer:
                 _log.debug("video sendto %s failed: %s", target, exc)
                 break
             self.bytes_sent += len(chunk)
+            sent += 1
         self.frames_sent += 1
+        if self.on_sent is not None:
+            self.on_sent(sent, image_t)
 
     def close(self) -> None:
         with self._cond:

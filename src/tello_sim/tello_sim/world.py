@@ -202,6 +202,9 @@ class SimWorld:
         self._rc_deadline_t = math.inf
         #: how often the watchdog centred the sticks
         self.rc_timeouts = 0
+        #: the sim time the fault_* times count from (0: the start, as the ROS sim node has it;
+        #: inf: not yet, no fault strikes)
+        self.fault_origin_s = 0.0
         self.referee.update(self.t, self.dynamics.state, False)
 
     # ----- commands (all stamped with the current sim time) ----------------------------------
@@ -339,9 +342,10 @@ class SimWorld:
         capture_t = self._next_capture_t()
         self._frame_index += 1
         r = self.realism
+        fault_t = capture_t - self.fault_origin_s  # the fault clock
         if (
             r.fault_freeze_stream_s > 0
-            and r.fault_freeze_at_s <= capture_t < r.fault_freeze_at_s + r.fault_freeze_stream_s
+            and r.fault_freeze_at_s <= fault_t < r.fault_freeze_at_s + r.fault_freeze_stream_s
         ):
             return  # the stream is frozen: this frame never arrives
         position, yaw = state.position.copy(), float(state.yaw_rad)
@@ -358,7 +362,7 @@ class SimWorld:
                 yaw_rate_radps=yaw_rate,
             )
         spike_end = r.fault_latency_spike_at_s + r.fault_latency_spike_duration_s
-        in_spike = r.fault_latency_spike_at_s <= capture_t < spike_end
+        in_spike = r.fault_latency_spike_at_s <= fault_t < spike_end
         spike = r.fault_latency_spike_s if in_spike else 0.0
         if self.latency is None:
             stamp = capture_t + self.config.image_latency_s + spike
@@ -373,11 +377,15 @@ class SimWorld:
             attitude=(pitch, roll),
             render=render,
         )
-        if render is not None and self.channel is not None:
+        if render is not None and self.channel is not None and self.realism.h264:
             # H.264 needs every frame, in order: rendering one first sends the older ones
             self._unsent.append(frame)
             frame.raw_render = render
             frame.render = partial(self._send_through, frame)
+        elif render is not None and self.channel is not None:
+            # drops only: each frame on its own, so one never used (the emulator streams the
+            # newest) is never rendered
+            frame.render = partial(self._drop_or_keep, render)
         self._frames_in_flight.append(frame)
 
     def _send_through(self, target: Frame) -> np.ndarray | None:
@@ -390,6 +398,10 @@ class SimWorld:
                 return image  # Frame.image stores it
             frame._image, frame.render = image, None
         return target._image
+
+    def _drop_or_keep(self, render: Callable[[], np.ndarray]) -> np.ndarray | None:
+        """Render one frame and pass it through the channel's drops (no H.264)."""
+        return self.channel.transmit(render(), self.realism.fault_frame_drop_pct)
 
     def next_release_t(self) -> float:
         """Return the sim time at which the next frame becomes available (its stamp).
@@ -433,7 +445,11 @@ class SimWorld:
     def telemetry_alive(self) -> bool:
         """Return False once the telemetry-stop fault has struck."""
         stop = self.realism.fault_telemetry_stop_at_s
-        return stop < 0 or self.t < stop
+        return stop < 0 or self.t - self.fault_origin_s < stop
+
+    def start_fault_clock(self) -> None:
+        """Count the fault_* times from now on (the emulator: from takeoff)."""
+        self.fault_origin_s = self.t
 
     def pop_events(self) -> list[dict]:
         events, self.events_pending = self.events_pending, []
