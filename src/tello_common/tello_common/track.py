@@ -6,6 +6,8 @@ Geometry of a gate (world frame: x forward from the start, y left, z up):
 - `right` and `up` span the gate plane as an approaching drone sees it:
   right = (sin yaw, -cos yaw, 0), up = (0, 0, 1).
 - the marker is on the approach face; its centre is position + offset_x * right + offset_y * up.
+- a track whose gates carry no marker (`marker_dictionary: none`) is flown in list order: each
+  gate's id is then its index, and only the frame (its `colour`) can be seen.
 """
 
 from __future__ import annotations
@@ -18,8 +20,27 @@ from typing import Any
 import numpy as np
 import yaml
 
-GATE_KEYS = ("outer_size", "bar_width", "marker_size", "marker_dictionary", "marker_offset")
+GATE_KEYS = (
+    "outer_size", "bar_width", "marker_size", "marker_dictionary", "marker_offset", "colour"
+)
 GATE_ENTRY_KEYS = GATE_KEYS + ("marker_id", "position", "yaw_deg")
+#: `marker_dictionary` of gates without a marker (the frame is the only cue)
+NO_MARKER = "none"
+#: the keys only a gate with a marker needs
+MARKER_KEYS = ("marker_id", "marker_size", "marker_offset")
+#: gate colours by name, RGB 0-255; any other colour as "#rrggbb"
+COLOUR_NAMES: dict[str, tuple[int, int, int]] = {
+    "orange": (245, 110, 20),
+    "red": (220, 30, 30),
+    "green": (30, 180, 60),
+    "blue": (30, 80, 220),
+    "yellow": (240, 210, 30),
+    "magenta": (220, 40, 200),
+    "cyan": (30, 200, 220),
+}
+DEFAULT_COLOUR = "orange"
+#: a gate colour must stand out from the grey room: max - min channel, out of 255
+MIN_COLOUR_CHROMA = 80
 
 
 class TrackError(ValueError):
@@ -37,6 +58,19 @@ class Gate:
     marker_size: float  # m, black border to black border
     marker_dictionary: str  # cv2.aruco name, e.g. DICT_4X4_50
     marker_offset: tuple[float, float]  # marker centre from gate centre, (+right, +up), m
+    #: the frame's paint, RGB 0-255 (what the frame cue segments)
+    colour_rgb: tuple[int, int, int] = COLOUR_NAMES[DEFAULT_COLOUR]
+
+    @property
+    def has_marker(self) -> bool:
+        """Tell whether the gate carries an ArUco marker (else only its frame is seen)."""
+        return self.marker_dictionary != NO_MARKER
+
+    @property
+    def colour_bgr(self) -> tuple[int, int, int]:
+        """Return the frame's colour in OpenCV's channel order."""
+        r, g, b = self.colour_rgb
+        return (b, g, r)
 
     @property
     def normal(self) -> np.ndarray:
@@ -80,6 +114,11 @@ class Track:
     def dictionaries(self) -> set[str]:
         return {g.marker_dictionary for g in self.gates}
 
+    @property
+    def markerless(self) -> bool:
+        """Tell whether no gate carries a marker (ids are the gates' indices)."""
+        return not any(g.has_marker for g in self.gates)
+
 
 def _fail(path: Path, key: str, why: str) -> TrackError:
     return TrackError(f"{path}: '{key}' {why}")
@@ -97,6 +136,30 @@ def _vector(value: Any, n: int, path: Path, key: str) -> np.ndarray:
     if not isinstance(value, (list, tuple)) or len(value) != n:
         raise _fail(path, key, f"must be a list of {n} numbers, got {value!r}")
     return np.array([_number(v, path, f"{key}[{i}]") for i, v in enumerate(value)])
+
+
+def parse_colour(value: Any, path: Path, key: str) -> tuple[int, int, int]:
+    """Return the RGB of a colour key: a name of COLOUR_NAMES or "#rrggbb".
+
+    The colour must be saturated enough (MIN_COLOUR_CHROMA) to be told from the grey room.
+    """
+    names = ", ".join(COLOUR_NAMES)
+    if not isinstance(value, str) or not value:
+        raise _fail(path, key, f"must be a colour name ({names}) or '#rrggbb', got {value!r}")
+    text = value.strip().lower()
+    if text in COLOUR_NAMES:
+        return COLOUR_NAMES[text]
+    if len(text) != 7 or text[0] != "#" or any(c not in "0123456789abcdef" for c in text[1:]):
+        raise _fail(path, key, f"must be a colour name ({names}) or '#rrggbb', got {value!r}")
+    rgb = (int(text[1:3], 16), int(text[3:5], 16), int(text[5:7], 16))
+    if max(rgb) - min(rgb) < MIN_COLOUR_CHROMA:
+        raise _fail(
+            path,
+            key,
+            f"{value!r} is too grey to be told from the room (max - min channel "
+            f"{max(rgb) - min(rgb)} < {MIN_COLOUR_CHROMA})",
+        )
+    return rgb
 
 
 def _dictionary_size(name: str) -> int | None:
@@ -121,34 +184,50 @@ def _gate(entry: Any, defaults: dict, index: int, path: Path) -> Gate:
             f"is not a gate key (known: {', '.join(GATE_ENTRY_KEYS)})",
         )
     merged = {**defaults, **entry}
-    for key in GATE_ENTRY_KEYS:
-        if key not in merged:
-            raise _fail(path, f"{where}.{key}", "is missing (and has no default under 'gate')")
+    merged.setdefault("colour", DEFAULT_COLOUR)
+    markerless = merged.get("marker_dictionary") == NO_MARKER
 
     def at(key: str) -> str:
         # name the key where the value is written: the gate entry, or the 'gate' defaults
         return f"{where}.{key}" if key in entry else f"gate.{key}"
 
+    if markerless:
+        given = [k for k in MARKER_KEYS if k in merged]
+        if given:
+            raise _fail(
+                path, at(given[0]), "has no meaning on a gate without a marker "
+                f"(marker_dictionary: {NO_MARKER})"
+            )
+        # no marker to identify it: the gate is known by its place in the list
+        merged.update(marker_id=index, marker_size=0.0, marker_offset=[0.0, 0.0])
+    for key in GATE_ENTRY_KEYS:
+        if key not in merged:
+            raise _fail(path, f"{where}.{key}", "is missing (and has no default under 'gate')")
+
+    dictionary = merged["marker_dictionary"]
     marker_id = merged["marker_id"]
     if isinstance(marker_id, bool) or not isinstance(marker_id, int) or marker_id < 0:
         raise _fail(path, at("marker_id"), f"must be a non-negative integer, got {marker_id!r}")
-    dictionary = merged["marker_dictionary"]
-    size = _dictionary_size(dictionary) if isinstance(dictionary, str) else None
-    if size is None:
-        raise _fail(
-            path, at("marker_dictionary"), f"is not a cv2.aruco dictionary: {dictionary!r}"
-        )
-    if marker_id >= size:
-        raise _fail(
-            path, at("marker_id"), f"{marker_id} is not in {dictionary} (ids 0-{size - 1})"
-        )
+    if not markerless:
+        size = _dictionary_size(dictionary) if isinstance(dictionary, str) else None
+        if size is None:
+            raise _fail(
+                path,
+                at("marker_dictionary"),
+                f"is not a cv2.aruco dictionary (or {NO_MARKER!r}): {dictionary!r}",
+            )
+        if marker_id >= size:
+            raise _fail(
+                path, at("marker_id"), f"{marker_id} is not in {dictionary} (ids 0-{size - 1})"
+            )
+    colour = parse_colour(merged["colour"], path, at("colour"))
     outer = _number(merged["outer_size"], path, at("outer_size"), positive=True)
     bar = _number(merged["bar_width"], path, at("bar_width"), positive=True)
     if 2 * bar >= outer:
         raise _fail(path, at("bar_width"), f"{bar} leaves no opening in a {outer} m gate")
-    marker = _number(merged["marker_size"], path, at("marker_size"), positive=True)
+    marker = _number(merged["marker_size"], path, at("marker_size"), positive=not markerless)
     offset = _vector(merged["marker_offset"], 2, path, at("marker_offset"))
-    if np.any(np.abs(offset) + marker / 2 > outer / 2 + 1e-9):
+    if not markerless and np.any(np.abs(offset) + marker / 2 > outer / 2 + 1e-9):
         raise _fail(
             path, at("marker_offset"), f"{offset.tolist()} puts the marker outside the gate"
         )
@@ -166,6 +245,7 @@ def _gate(entry: Any, defaults: dict, index: int, path: Path) -> Gate:
         marker_size=marker,
         marker_dictionary=dictionary,
         marker_offset=(float(offset[0]), float(offset[1])),
+        colour_rgb=colour,
     )
 
 
@@ -206,6 +286,15 @@ def load_track(path: str | Path) -> Track:
     if not isinstance(gates_doc, list) or not gates_doc:
         raise _fail(path, "gates", "must be a non-empty list of gates in flight order")
     gates = tuple(_gate(entry, defaults, i, path) for i, entry in enumerate(gates_doc))
+    with_marker = [g.index for g in gates if g.has_marker]
+    if with_marker and len(with_marker) < len(gates):
+        first = next(g.index for g in gates if not g.has_marker)
+        raise _fail(
+            path,
+            f"gates[{first}].marker_dictionary",
+            f"is {NO_MARKER!r} while gates {with_marker} carry markers: a track's gates all "
+            "carry a marker or none does",
+        )
     return Track(
         name=name, start_position=start_pos, start_yaw_rad=start_yaw, gates=gates, source=path
     )

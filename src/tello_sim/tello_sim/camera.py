@@ -86,7 +86,7 @@ LIGHTING_PRESETS: dict[str, LightingPreset] = {
 NEAR_M = 0.03  # near clipping plane
 ROOM_MARGIN_M = 3.0  # walls this far beyond the outermost gate / start
 ROOM_HEIGHT_M = 3.0
-GATE_COLOUR_BGR = (20, 110, 245)  # orange
+GATE_COLOUR_BGR = (20, 110, 245)  # orange: the track's default `colour` (tello_common.track)
 GATE_DEPTH_M = 0.02  # bar depth along the gate normal (behind the marker face)
 GATE_SIDE_SHADE = 0.7  # bar sides are less lit than the faces
 PLATE_BACK_BGR = (200, 200, 200)  # back of the marker plate, seen from the exit side
@@ -408,7 +408,7 @@ class CameraRenderer:
         self._gates = []
         for gate in self.track.gates:
             key = (gate.marker_dictionary, gate.marker_id)
-            if key not in plates:
+            if gate.has_marker and key not in plates:
                 plates[key] = [lit(level) for level in marker_plate_levels(*key)]
             h = gate.outer_size / 2.0
             bw = gate.bar_width
@@ -441,19 +441,24 @@ class CameraRenderer:
                     outward = (mid - centre) / np.linalg.norm(mid - centre)
                     sides.append((np.array([a, b, b + depth, a + depth]), mid, outward))
             bars = _GateBars(fronts=fronts, backs=[f + depth for f in fronts], sides=sides)
-            plate_m = (
-                gate.marker_size
-                * plate_cells(gate.marker_dictionary)
-                / marker_cells(gate.marker_dictionary)
+            plate = None  # a gate without a marker is its bare frame
+            if gate.has_marker:
+                plate_m = (
+                    gate.marker_size
+                    * plate_cells(gate.marker_dictionary)
+                    / marker_cells(gate.marker_dictionary)
+                )
+                origin = gate.marker_center - r * plate_m / 2 + u * plate_m / 2
+                plate = _TexturedQuad(origin, r, -u, plate_m, plate_m, plates[key])
+            # the frame's paint (the track's colour key), lit like everything else
+            face_colour = tuple(
+                int(v) for v in lit(np.array([[gate.colour_bgr]], np.uint8))[0, 0]
             )
-            origin = gate.marker_center - r * plate_m / 2 + u * plate_m / 2
-            plate = _TexturedQuad(origin, r, -u, plate_m, plate_m, plates[key])
-            self._gates.append((gate, bars, plate))
-        self._gate_colour = tuple(
-            int(v) for v in lit(np.array([[GATE_COLOUR_BGR]], np.uint8))[0, 0]
-        )
-        side = tuple(int(round(c * GATE_SIDE_SHADE)) for c in GATE_COLOUR_BGR)
-        self._gate_side_colour = tuple(int(v) for v in lit(np.array([[side]], np.uint8))[0, 0])
+            side = tuple(int(round(c * GATE_SIDE_SHADE)) for c in gate.colour_bgr)
+            side_colour = tuple(int(v) for v in lit(np.array([[side]], np.uint8))[0, 0])
+            self._gates.append((gate, bars, plate, face_colour, side_colour))
+        if self._gates:  # the first gate's, for tests that look for the frame's pixels
+            self._gate_colour, self._gate_side_colour = self._gates[0][3], self._gates[0][4]
         self._plate_back_colour = tuple(
             int(v) for v in lit(np.array([[PLATE_BACK_BGR]], np.uint8))[0, 0]
         )
@@ -537,19 +542,19 @@ class CameraRenderer:
         order = sorted(
             self._gates, key=lambda g: -float(np.linalg.norm(g[0].position - cam_world))
         )
-        for gate, bars, plate in order:
+        for gate, bars, plate, face_colour, side_colour in order:
             # painter's order within a gate: from the approach side the bars' sides lie behind
             # their front faces, which the plate covers; from the exit side the plate lies
             # behind the sides, which lie behind the back faces. Sides facing away are culled.
             approach = (cam_world - gate.position) @ gate.normal < 0
-            if not approach:
+            if not approach and plate is not None:
                 self._draw_solid(canvas, k, plate.corners(), r, t, self._plate_back_colour)
             for corners, point, outward in bars.sides:
                 if (cam_world - point) @ outward > 0:
-                    self._draw_solid(canvas, k, corners, r, t, self._gate_side_colour)
+                    self._draw_solid(canvas, k, corners, r, t, side_colour)
             for face in bars.fronts if approach else bars.backs:
-                self._draw_solid(canvas, k, face, r, t, self._gate_colour)
-            if approach:
+                self._draw_solid(canvas, k, face, r, t, face_colour)
+            if approach and plate is not None:
                 self._draw_textured(canvas, k, plate, r, t, antialias=True)
         image = cv2.remap(
             canvas, self._map1, self._map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE

@@ -49,15 +49,17 @@ def _bars(gate: Gate) -> dict[str, tuple[float, float, float, float]]:
     In the gate frame: the four bars and the marker plate, which sticks into the opening's corner.
     """
     h, w = gate.outer_size / 2.0, gate.bar_width
-    mr, mu = gate.marker_offset
-    p = marker_plate_half_m(gate)
-    return {
+    bars = {
         "left": (-h, -h + w, -h, h),
         "right": (h - w, h, -h, h),
         "bottom": (-h, h, -h, -h + w),
         "top": (-h, h, h - w, h),
-        "marker_plate": (mr - p, mr + p, mu - p, mu + p),
     }
+    if gate.has_marker:  # a gate without a marker has no plate in its opening
+        mr, mu = gate.marker_offset
+        p = marker_plate_half_m(gate)
+        bars["marker_plate"] = (mr - p, mr + p, mu - p, mu + p)
+    return bars
 
 
 def guard_touches_bar(
