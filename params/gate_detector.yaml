@@ -48,5 +48,28 @@
     # head-on IPPE ambiguity: weigh the two solutions by how upright the gate stands [read-
     # only]
     upright_prior: true
+    # the gate's coloured opening as a second cue: its pose where the marker is out of view,
+    # close (< frame_cue_near_m) or absent (a track without markers) [read-only]
+    frame_cue: true
+    # run the frame cue also while the marker's gate is nearer than this (the marker leaves the
+    # view ~0.7 m out) [read-only]
+    frame_cue_near_m: 1.0
+    # the frames' paint without a track (a colour name or #rrggbb); `track` gives each gate's
+    # [read-only]
+    frame_colour: "orange"
+    # frame cue: hue either side of the paint's [read-only]
+    frame_hue_tolerance_deg: 14.0
+    # frame cue: least saturation of the paint (of 255; the room's browns under warm light
+    # reach ~130) [read-only]
+    frame_min_saturation: 170
+    # frame cue: least value (brightness, of 255) of the paint [read-only]
+    frame_min_value: 45
+    # the bars' depth: the opening's outline is their back edge [read-only]
+    frame_depth_m: 0.02
+    # an opening continues a gate seen within this of it (grows by half per metre of distance)
+    # [read-only]
+    frame_match_m: 0.3
+    # frames a gate's last pose is kept to match openings to it [read-only]
+    frame_keep_frames: 15
     # log the detect_ms median this often [read-only]
     stats_period_s: 10.0

@@ -33,6 +33,13 @@ GOOD = {
 }
 
 
+def _mixed(doc: dict) -> None:
+    """Gate 0 with its marker, gate 1 without."""
+    marker = {k: doc["gate"].pop(k) for k in ("marker_size", "marker_offset")}
+    doc["gates"][0].update(marker)
+    doc["gates"][1] = {"marker_dictionary": "none", "position": [4.0, 0.0, 1.0], "yaw_deg": 0}
+
+
 def write(tmp_path: Path, doc, name: str = "bad.yaml") -> Path:
     path = tmp_path / name
     path.write_text(doc if isinstance(doc, str) else yaml.safe_dump(doc))
@@ -139,10 +146,30 @@ BAD_CASES = {
         "outside",
     ),
     "unknown_gate_key": (
-        lambda d: d["gates"][0].update(colour="red"),
-        "gates[0].colour",
+        lambda d: d["gates"][0].update(color="red"),
+        "gates[0].color",
         "not a gate key",
     ),
+    "colour_unknown_name": (
+        lambda d: d["gate"].update(colour="purplish"), "gate.colour", "colour name"
+    ),
+    "colour_short_hex": (
+        lambda d: d["gates"][1].update(colour="#f5a"), "gates[1].colour", "'#rrggbb'"
+    ),
+    "colour_bad_hex_digit": (
+        lambda d: d["gate"].update(colour="#f56e1g"), "gate.colour", "'#rrggbb'"
+    ),
+    "colour_a_number": (lambda d: d["gate"].update(colour=255), "gate.colour", "got 255"),
+    "colour_a_list": (
+        lambda d: d["gate"].update(colour=[245, 110, 20]), "gate.colour", "colour name"
+    ),
+    "colour_grey": (lambda d: d["gate"].update(colour="#808080"), "gate.colour", "too grey"),
+    "markerless_with_marker_id": (
+        lambda d: d["gate"].update(marker_dictionary="none"),
+        "gates[0].marker_id",
+        "no meaning on a gate without a marker",
+    ),
+    "markerless_and_marker_gates": (_mixed, "gates[1].marker_dictionary", "or none does"),
     "unknown_track_key": (lambda d: d.update(gatez=[]), "gatez", "not a track key"),
     "start_position": (
         lambda d: d["start"].update(position="origin"),
@@ -180,3 +207,23 @@ def test_missing_file(tmp_path):
     with pytest.raises(TrackError, match="cannot read") as info:
         load_track(tmp_path / "nope.yaml")
     assert "nope.yaml" in str(info.value)
+
+
+def test_markerless_track_is_flown_in_list_order():
+    """The shipped markerless track: no marker, orange frames, ids = the gates' places."""
+    track = load_track(PARAMS / "tracks" / "three_gates_markerless.yaml")
+    marked = load_track(PARAMS / "tracks" / "three_gates.yaml")
+    assert track.markerless and not marked.markerless
+    assert [g.marker_id for g in track.gates] == [0, 1, 2]
+    assert not any(g.has_marker for g in track.gates)
+    assert [g.colour_rgb for g in track.gates] == [(245, 110, 20)] * 3
+    for a, b in zip(track.gates, marked.gates):
+        assert a.position == pytest.approx(b.position) and a.yaw_rad == b.yaw_rad
+
+
+def test_colour_by_name_or_hex(tmp_path):
+    doc = variant(lambda d: d["gates"][1].update(colour="#1E50DC"))
+    track = load_track(write(tmp_path, doc, "c.yaml"))
+    assert track.gates[0].colour_rgb == (245, 110, 20), "default: orange"
+    assert track.gates[1].colour_rgb == (30, 80, 220)
+    assert track.gates[1].colour_bgr == (220, 80, 30)

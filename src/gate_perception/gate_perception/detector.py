@@ -29,7 +29,14 @@ per marker) lives in baseline.py for the benchmark; this one is the fast and acc
   seen head-on) they are blended by likelihood times an upright prior (gates stand upright and
   the Tello flies within ~10 deg of level), instead of letting noise pick a tilt;
 - gate centre = marker position + R_marker @ (-offset_right, -offset_up, 0); the gate frame is
-  the marker frame (x right, y up, z out of the approach face), see the conventions.
+  the marker frame (x right, y up, z out of the approach face), see the conventions;
+- the frame cue (frame_cue.py): the pose of the gate's coloured opening. It runs only when it
+  can help: no marker gave the gate asked for, the marker is within `frame_cue_near_m` (it
+  leaves the view ~0.7 m out), or the track has no markers. An opening around a marker's gate
+  centre takes that marker's id and gives the pose ("fused": the opening is five times the
+  marker's size, so its pose is the better one); an opening alone takes the id of the gate it
+  continues (its last pose within `frame_match_m`), else the expected gate's (or, while that is
+  still in view, the lookahead's): "frame".
 
 OpenCV >= 4.7 and 5.x: `markers_from_aruco` accepts ids as None (4.x, nothing found), an empty
 array (5.x), (N, 1) (4.x) or (N,) (5.x).
@@ -51,6 +58,7 @@ from tello_common.frames import matrix_to_quaternion, quaternion_to_matrix
 from tello_common.params import ConfigError
 
 from .bits import marker_bits_match
+from .frame_cue import find_openings, FrameCueConfig, FrameGeometry
 from .image import GrayView
 from .refine import edge_reach_px, refine_corners_by_edges
 
@@ -68,6 +76,8 @@ TOUCH_PROBE_MODULES = 0.7
 #: grey levels between the darkest and brightest pixel in the middle of a rejected quad for it
 #: to be read again: a marker shows white bits there, a chessboard square or a shadow does not
 UNREAD_MIN_CONTRAST = 40
+#: where a gate detection comes from
+SOURCES = ("marker", "frame", "fused")
 
 
 @dataclass(frozen=True)
@@ -151,6 +161,20 @@ class DetectorConfig:
     upright_prior: bool = True  # IPPE ambiguity: prefer the upright gate when both fit
     #: overrides of any cv2.aruco.DetectorParameters attribute, applied to every search
     aruco_parameters: Mapping[str, float] = field(default_factory=dict)
+    # --- the frame cue (frame_cue.py) ---
+    markers: bool = True  # search ArUco markers (False: a track without markers)
+    frame_cue: bool = True  # the gate's coloured opening as a second cue
+    #: the frame cue runs when the marker's gate is nearer than this (or not seen at all)
+    frame_cue_near_m: float = 1.0
+    frame_geometry: FrameGeometry = FrameGeometry()
+    #: per-id frame (from a track file); ids not listed use `frame_geometry`
+    frame_geometry_by_id: Mapping[int, FrameGeometry] = field(default_factory=dict)
+    frame: FrameCueConfig = FrameCueConfig()
+    #: the bars' depth: the edge of the opening seen from the approach side is the back edge
+    frame_depth_m: float = 0.02
+    #: an opening continues a gate whose last pose (this recent) is within frame_match_m
+    frame_keep_frames: int = 15
+    frame_match_m: float = 0.3
 
     def validate(self) -> None:
         if (
@@ -215,12 +239,28 @@ class DetectorConfig:
             raise ConfigError(f"max_verify must be >= 0, got {self.max_verify}")
         if self.min_marker_px < 4:
             raise ConfigError(f"min_marker_px must be >= 4, got {self.min_marker_px}")
+        self.frame_geometry.validate("frame_geometry")
+        for gate_id, frame in self.frame_geometry_by_id.items():
+            frame.validate(f"frame_geometry_by_id[{gate_id}]")
+        self.frame.validate()
+        if not self.markers and not self.frame_cue:
+            raise ConfigError("with markers off (a track without markers) frame_cue must be on")
+        if not (math.isfinite(self.frame_cue_near_m) and self.frame_cue_near_m >= 0):
+            raise ConfigError(f"frame_cue_near_m must be >= 0, got {self.frame_cue_near_m}")
+        if not 0 <= self.frame_depth_m < 1.0:
+            raise ConfigError(f"frame_depth_m must be in [0, 1) m, got {self.frame_depth_m}")
+        if self.frame_keep_frames < 0 or not self.frame_match_m > 0:
+            raise ConfigError("frame_keep_frames must be >= 0 and frame_match_m > 0")
         probe = cv_compat.detector_parameters()
         for name in self.aruco_parameters:
             if not hasattr(probe, name):
                 raise ConfigError(
                     f"aruco_parameters: {name!r} is not a cv2.aruco.DetectorParameters field"
                 )
+
+    def frame_for(self, gate_id: int) -> FrameGeometry:
+        """Return the frame of gate `gate_id` (the default frame for ids not listed)."""
+        return self.frame_geometry_by_id.get(gate_id, self.frame_geometry)
 
     def geometry_for(self, marker_id: int) -> GateGeometry | None:
         geo = self.geometry_by_id.get(marker_id)
@@ -237,6 +277,9 @@ class GateDetection:
     rotation: np.ndarray  # (3, 3) gate frame -> optical frame
     marker_position_m: np.ndarray  # (3,) marker centre, optical frame
     reprojection_error_px: float
+    #: "marker", "frame" (the opening alone; corners_px are the opening's inner corners) or
+    #: "fused" (the opening around a marker: its pose, the marker's id and corners)
+    source: str = "marker"
 
     @property
     def distance_m(self) -> float:
@@ -251,7 +294,9 @@ class DetectionResult:
     gates: tuple[GateDetection, ...]  # every gate seen, nearest first
     chosen: GateDetection | None  # by the selection mode; None when no (matching) gate
     detect_ms: float  # wall time of detect(), conversion to gray included
-    mode: str  # "roi" (tracked windows only) or "full" (a full-frame search ran)
+    #: "roi" (tracked windows only), "full" (a full-frame search ran) or "none" (no marker
+    #: search: a track without markers); "+frame" when the frame cue ran too
+    mode: str
 
 
 def markers_from_aruco(
@@ -420,6 +465,9 @@ class GateDetector:
         self._tracks: list[_Track] = []
         self._frames_since_full = 0
         self._shape: tuple[int, int] | None = None
+        self._frame_no = 0
+        #: gate id -> (its last centre in the optical frame, frame number): the frame cue's ids
+        self._last_seen: dict[int, tuple[np.ndarray, int]] = {}
 
     # --- configuration ---------------------------------------------------------------------
     def set_intrinsics(self, camera_matrix: np.ndarray, distortion: np.ndarray) -> None:
@@ -476,6 +524,7 @@ class GateDetector:
         """Forget the tracks (e.g. after a gap in the stream)."""
         self._tracks = []
         self._frames_since_full = 0
+        self._last_seen = {}
 
     # --- detection -------------------------------------------------------------------------
     def detect(self, image: np.ndarray) -> DetectionResult:
@@ -487,7 +536,10 @@ class GateDetector:
         markers: list[tuple[int, np.ndarray]] | None = None
         mode = "full"
         cfg = self.config
-        if (cfg.tracking and self._tracks and self._frames_since_full < cfg.rescan_period
+        self._frame_no += 1
+        if not cfg.markers:
+            markers, mode = [], "none"
+        elif (cfg.tracking and self._tracks and self._frames_since_full < cfg.rescan_period
                 and not self._wanted_untracked()):
             markers = self._search_tracks(gray)
             mode = "roi"
@@ -495,7 +547,7 @@ class GateDetector:
             markers = self._search_full(gray)
             mode = "full"
             self._frames_since_full = 0
-        else:
+        elif cfg.markers:
             self._frames_since_full += 1
         gates = []
         for marker_id, corners in markers:
@@ -510,12 +562,123 @@ class GateDetector:
         gates.sort(key=lambda g: g.distance_m)
         self._update_tracks(markers)
         chosen = select_gate(gates, cfg.selection, cfg.expected_id, cfg.lookahead_id)
+        if cfg.frame_cue and image.ndim == 3 and (
+            chosen is None or chosen.distance_m < cfg.frame_cue_near_m
+        ):
+            gates = self._with_frames(image, gates)
+            chosen = select_gate(gates, cfg.selection, cfg.expected_id, cfg.lookahead_id)
+            mode += "+frame"
+        for g in gates:
+            self._last_seen[g.marker_id] = (g.position_m, self._frame_no)
         return DetectionResult(
             gates=tuple(gates),
             chosen=chosen,
             detect_ms=(time.perf_counter() - start) * 1e3,
             mode=mode,
         )
+
+    # --- the frame cue ------------------------------------------------------------------------
+    def _with_frames(
+        self, image: np.ndarray, gates: list[GateDetection]
+    ) -> list[GateDetection]:
+        """Return `gates` with the openings found: fused into a marker's gate, or added.
+
+        Nearest first, as `gates`.
+        """
+        cfg = self.config
+        frames: list[GateDetection] = []
+        colours = {cfg.frame_for(i).colour_bgr: cfg.frame_for(i) for i in self._frame_ids()}
+        for colour, frame in colours.items():
+            for opening in find_openings(
+                image, colour, cfg.frame, self.camera_matrix, self.distortion
+            ):
+                g = self._gate_from_opening(opening.corners_px, frame)
+                if g is not None:
+                    frames.append(g)
+        if not frames:
+            return gates
+        frames.sort(key=lambda g: g.distance_m)
+        out = list(gates)
+        taken: set[int] = set()
+        for f in frames:
+            # an opening around a marker's gate centre is that gate: its pose, the marker's id
+            k = next(
+                (
+                    k for k, g in enumerate(out)
+                    if g.source == "marker" and k not in taken
+                    and float(np.linalg.norm(g.position_m - f.position_m)) < self._match_m(g)
+                ),
+                None,
+            )
+            if k is not None:
+                taken.add(k)
+                m = out[k]
+                out[k] = GateDetection(
+                    m.marker_id, m.corners_px, f.position_m, f.rotation,
+                    m.marker_position_m, f.reprojection_error_px, "fused",
+                )
+                continue
+            gate_id = self._frame_id(f, {g.marker_id for g in out})
+            if gate_id is not None:
+                out.append(GateDetection(
+                    gate_id, f.corners_px, f.position_m, f.rotation, f.marker_position_m,
+                    f.reprojection_error_px, "frame",
+                ))
+        out.sort(key=lambda g: g.distance_m)
+        return out
+
+    def _frame_ids(self) -> list[int]:
+        """Return the gate ids whose frames are looked for (-1: the default frame)."""
+        return list(self.config.frame_geometry_by_id) or [-1]
+
+    def _match_m(self, g: GateDetection) -> float:
+        """How far an opening's centre may lie from a gate's to be that gate, m."""
+        return self.config.frame_match_m * (1.0 + 0.5 * g.distance_m)
+
+    def _frame_id(self, f: GateDetection, used: set[int]) -> int | None:
+        """Return the id of the gate an opening without a marker is, or None (not reported).
+
+        The gate it continues (last seen within frame_keep_frames, within frame_match_m);
+        else the expected gate, unless that one was seen elsewhere just now (then the opening is
+        the lookahead gate, when one is set); with one id for every gate, that id.
+        """
+        cfg = self.config
+        recent = {
+            i: p for i, (p, n) in self._last_seen.items()
+            if self._frame_no - n <= cfg.frame_keep_frames and i not in used
+        }
+        near = [
+            (float(np.linalg.norm(p - f.position_m)), i) for i, p in recent.items()
+            if float(np.linalg.norm(p - f.position_m)) < self._match_m(f)
+        ]
+        if near:
+            return min(near)[1]
+        if cfg.selection == "expected_id":
+            if cfg.expected_id not in used and cfg.expected_id not in recent:
+                return cfg.expected_id
+            if cfg.lookahead_id >= 0 and cfg.lookahead_id not in used:
+                return cfg.lookahead_id
+            return None
+        ids = set(cfg.geometry_by_id) | set(cfg.frame_geometry_by_id)
+        if len(ids) == 1:
+            return next(iter(ids))
+        return None
+
+    def _gate_from_opening(
+        self, corners_px: np.ndarray, frame: FrameGeometry
+    ) -> GateDetection | None:
+        """Return the gate whose opening has these inner corners (TL TR BR BL), or None."""
+        cfg = self.config
+        square = GateGeometry(marker_size_m=frame.opening_m, marker_offset_m=(0.0, 0.0))
+        pose = solve_marker_pose(
+            corners_px, square, self.camera_matrix, self.distortion, cfg.upright_prior
+        )
+        if pose is None:
+            return None
+        r, t, err = pose
+        # the opening's outline seen from the approach side is the bars' back edge
+        centre = t + r @ np.array([0.0, 0.0, cfg.frame_depth_m])
+        return GateDetection(-1, corners_px, centre, r, centre, err, "frame")
 
     def _wanted_untracked(self) -> bool:
         """Tell whether the gate asked for (expected or lookahead id) is not among the tracks.

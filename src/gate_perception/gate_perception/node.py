@@ -14,6 +14,7 @@ a warning, never measured; an unexpected error inside the detector skips that on
 from __future__ import annotations
 
 from collections import deque
+from pathlib import Path
 import statistics
 import sys
 import time
@@ -32,13 +33,15 @@ from tello_common.ros_msgs import bgr_image_msg, CAMERA_FRAME
 from tello_common.ros_params import NodeParameters
 from tello_common.spin import spin_node
 from tello_common.throttle import Throttle
+from tello_common.track import parse_colour, TrackError
 
 from .camera_model import Intrinsics, intrinsics_from_calibration, IntrinsicsError
 from .detector import DetectionResult, DetectorConfig, GateDetection, GateDetector, GateGeometry
+from .frame_cue import FrameCueConfig, FrameGeometry
 from .guard import CAMERA_FILE, GuardedDetector, SkippedFrameError
 from .image import image_from_fields, ImageError
 from .parameters import PARAMETERS
-from .track_geometry import geometry_from_track
+from .track_geometry import cues_from_track, TrackCues
 
 
 def _pose(gate: GateDetection) -> Pose:
@@ -79,7 +82,10 @@ class GateDetectorNode(Node):
         )
         self.create_subscription(Image, "image_raw", self._on_image, qos_profile_sensor_data)
         self.get_logger().info(
-            f"gate_detector: {self.config.dictionary}, selection {self.config.selection}"
+            f"gate_detector: "
+            f"{self.config.dictionary if self.config.markers else 'no markers (frames only)'}, "
+            f"frame cue {'on' if self.config.frame_cue else 'off'}, "
+            f"selection {self.config.selection}"
             + (
                 " id %d" % self.config.expected_id
                 if self.config.selection == "expected_id"
@@ -95,18 +101,36 @@ class GateDetectorNode(Node):
 
         Types and ranges are the table's; ConfigError names what else is wrong.
         """
-        dictionary, by_id = v["dictionary"], {}
+        cues = TrackCues(v["dictionary"])
         if v["track"]:
             # a runtime change (expected_id on every gate) must not re-read the track file
             if v["track"] not in self._track_cache:
-                self._track_cache[v["track"]] = geometry_from_track(v["track"])
-            dictionary, by_id = self._track_cache[v["track"]]
+                self._track_cache[v["track"]] = cues_from_track(v["track"])
+            cues = self._track_cache[v["track"]]
+        by_id = cues.geometry_by_id
         offset = v["marker_offset_m"]
+        try:
+            colour = parse_colour(v["frame_colour"], Path("parameter"), "frame_colour")
+        except TrackError as exc:
+            raise ConfigError(str(exc)) from exc
         cfg = DetectorConfig(
-            dictionary=dictionary,
+            dictionary=cues.dictionary,
             geometry=GateGeometry(v["marker_size_m"], (offset[0], offset[1])),
             geometry_by_id=by_id,
-            only_known_ids=bool(by_id),
+            only_known_ids=bool(by_id) or not cues.markers,
+            markers=cues.markers,
+            frame_cue=v["frame_cue"],
+            frame_cue_near_m=v["frame_cue_near_m"],
+            frame_geometry=FrameGeometry(colour_bgr=(colour[2], colour[1], colour[0])),
+            frame_geometry_by_id=cues.frames_by_id,
+            frame=FrameCueConfig(
+                hue_tolerance_deg=v["frame_hue_tolerance_deg"],
+                min_saturation=v["frame_min_saturation"],
+                min_value=v["frame_min_value"],
+            ),
+            frame_depth_m=v["frame_depth_m"],
+            frame_match_m=v["frame_match_m"],
+            frame_keep_frames=v["frame_keep_frames"],
             selection=v["selection"],
             expected_id=v["expected_id"],
             lookahead_id=v["lookahead_id"],

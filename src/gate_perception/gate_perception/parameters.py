@@ -56,5 +56,23 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _ro("edge_refine", True, "corners from lines fitted to the marker's outer edges"),
     _ro("upright_prior", True, "head-on IPPE ambiguity: weigh the two solutions by how upright "
         "the gate stands"),
+    _ro("frame_cue", True, "the gate's coloured opening as a second cue: its pose where the "
+        "marker is out of view, close (< frame_cue_near_m) or absent (a track without markers)"),
+    _ro("frame_cue_near_m", 1.0, "run the frame cue also while the marker's gate is nearer "
+        "than this (the marker leaves the view ~0.7 m out)", range=(0.0, 10.0)),
+    _ro("frame_colour", "orange", "the frames' paint without a track (a colour name or "
+        "#rrggbb); `track` gives each gate's"),
+    _ro("frame_hue_tolerance_deg", 14.0, "frame cue: hue either side of the paint's",
+        range=(1.0, 60.0)),
+    _ro("frame_min_saturation", 170, "frame cue: least saturation of the paint (of 255; the "
+        "room's browns under warm light reach ~130)", range=(0, 255)),
+    _ro("frame_min_value", 45, "frame cue: least value (brightness, of 255) of the paint",
+        range=(0, 255)),
+    _ro("frame_depth_m", 0.02, "the bars' depth: the opening's outline is their back edge",
+        range=(0.0, 0.5)),
+    _ro("frame_match_m", 0.3, "an opening continues a gate seen within this of it (grows by "
+        "half per metre of distance)", range=(0.01, 5.0)),
+    _ro("frame_keep_frames", 15, "frames a gate's last pose is kept to match openings to it",
+        range=(0, 1000)),
     _ro("stats_period_s", 10.0, "log the detect_ms median this often", range=(0.1, 3600.0)),
 )

@@ -89,9 +89,10 @@ def fly_offline(
     render: bool = True,
     gate_order: bool = True,
     realism: str = "ideal",
+    detector_params: Mapping[str, Any] | None = None,
 ) -> OfflineResult:
     from gate_perception.detector import DetectorConfig, GateDetector
-    from gate_perception.track_geometry import geometry_from_track
+    from gate_perception.track_geometry import cues_from_track
     from tello_common.calibration import load_calibration
     from tello_common.frames import quaternion_to_matrix
     from tello_common.paths import default_camera_file, params_dir, resolve_param_path
@@ -121,15 +122,18 @@ def fly_offline(
         out_drawn = world.draw.as_report()
     else:
         out_drawn = None
-    dictionary, by_id = geometry_from_track(str(track_path))
+    cues = cues_from_track(str(track_path))
     from .course import expected_ids, GateOrder, search_directions
 
     ids = expected_ids(track) if gate_order else None
     detector = GateDetector(
         DetectorConfig(
-            dictionary=dictionary,
-            geometry_by_id=by_id,
+            dictionary=cues.dictionary,
+            geometry_by_id=cues.geometry_by_id,
             only_known_ids=True,
+            markers=cues.markers,
+            frame_geometry_by_id=cues.frames_by_id,
+            **dict(detector_params or {}),
             selection="expected_id" if ids else "nearest",
             expected_id=ids[0] if ids else -1,
         ),
