@@ -33,10 +33,10 @@ per marker) lives in baseline.py for the benchmark; this one is the fast and acc
 - the frame cue (frame_cue.py): the pose of the gate's coloured opening. It runs only when it
   can help: no marker gave the gate asked for, the marker is within `frame_cue_near_m` (it
   leaves the view ~0.7 m out), or the track has no markers. An opening around a marker's gate
-  centre takes that marker's id and gives the pose ("fused": the opening is five times the
-  marker's size, so its pose is the better one); an opening alone takes the id of the gate it
-  continues (its last pose within `frame_match_m`), else the expected gate's (or, while that is
-  still in view, the lookahead's): "frame".
+  centre confirms it ("fused": the marker's id and pose, the more accurate where both are
+  seen); an opening alone takes the id of the gate it continues (its last pose within
+  `frame_match_m`), else the expected gate's (or, while that is seen elsewhere, the
+  lookahead's): "frame".
 
 OpenCV >= 4.7 and 5.x: `markers_from_aruco` accepts ids as None (4.x, nothing found), an empty
 array (5.x), (N, 1) (4.x) or (N,) (5.x).
@@ -44,7 +44,7 @@ array (5.x), (N, 1) (4.x) or (N,) (5.x).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 import math
 import time
@@ -58,7 +58,7 @@ from tello_common.frames import matrix_to_quaternion, quaternion_to_matrix
 from tello_common.params import ConfigError
 
 from .bits import marker_bits_match
-from .frame_cue import find_openings, FrameCueConfig, FrameGeometry
+from .frame_cue import find_openings, FrameCueConfig, FrameGeometry, paint_mask, track_opening
 from .image import GrayView
 from .refine import edge_reach_px, refine_corners_by_edges
 
@@ -466,8 +466,10 @@ class GateDetector:
         self._frames_since_full = 0
         self._shape: tuple[int, int] | None = None
         self._frame_no = 0
-        #: gate id -> (its last centre in the optical frame, frame number): the frame cue's ids
-        self._last_seen: dict[int, tuple[np.ndarray, int]] = {}
+        self._nearer_unseen = False  # the frame cue's: see _with_frames
+        #: gate id -> (its last centre in the optical frame, frame number, rotation): the frame
+        #: cue's ids, and where the close-range fit starts
+        self._last_seen: dict[int, tuple[np.ndarray, int, np.ndarray]] = {}
 
     # --- configuration ---------------------------------------------------------------------
     def set_intrinsics(self, camera_matrix: np.ndarray, distortion: np.ndarray) -> None:
@@ -478,8 +480,6 @@ class GateDetector:
         self.distortion = np.asarray(distortion, dtype=np.float64).reshape(-1)
 
     def set_selection(self, selection: str, expected_id: int, lookahead_id: int = -1) -> None:
-        from dataclasses import replace
-
         cfg = replace(
             self.config, selection=selection, expected_id=expected_id, lookahead_id=lookahead_id
         )
@@ -569,7 +569,7 @@ class GateDetector:
             chosen = select_gate(gates, cfg.selection, cfg.expected_id, cfg.lookahead_id)
             mode += "+frame"
         for g in gates:
-            self._last_seen[g.marker_id] = (g.position_m, self._frame_no)
+            self._last_seen[g.marker_id] = (g.position_m, self._frame_no, g.rotation)
         return DetectionResult(
             gates=tuple(gates),
             chosen=chosen,
@@ -587,16 +587,29 @@ class GateDetector:
         """
         cfg = self.config
         frames: list[GateDetection] = []
+        paint_px, explained_px = 0.0, 0.0
         colours = {cfg.frame_for(i).colour_bgr: cfg.frame_for(i) for i in self._frame_ids()}
         for colour, frame in colours.items():
+            mask = paint_mask(image, colour, cfg.frame)
+            self._fill_plates(mask, gates)
             for opening in find_openings(
-                image, colour, cfg.frame, self.camera_matrix, self.distortion
+                image, colour, cfg.frame, self.camera_matrix, self.distortion, mask
             ):
                 g = self._gate_from_opening(opening.corners_px, frame)
                 if g is not None:
                     frames.append(g)
+                    ratio = frame.outer_size_m / frame.opening_m
+                    explained_px += (ratio * ratio - 1.0) * opening.side_px**2
+            paint_px += cv2.countNonZero(mask) / cfg.frame.scale**2
+            near = self._close_range(image.shape[:2], mask, colour, gates + frames)
+            if near is not None:
+                gates = gates + [near]
         if not frames:
             return gates
+        # much more paint than the openings found account for: a nearer gate, not whole in
+        # view, and the openings found are gates beyond it (not the expected one)
+        area = image.shape[0] * image.shape[1]
+        self._nearer_unseen = paint_px > 2.0 * explained_px + 0.02 * area
         frames.sort(key=lambda g: g.distance_m)
         out = list(gates)
         taken: set[int] = set()
@@ -611,12 +624,11 @@ class GateDetector:
                 None,
             )
             if k is not None:
+                # the marker's pose stays: where both are seen (>= 0.5 m) it is the more
+                # accurate (bench_frame_cue.py: <= 1 mm against the opening's <= 8 mm at
+                # 0.7-1 m); the opening confirms it, and carries on when the marker leaves
                 taken.add(k)
-                m = out[k]
-                out[k] = GateDetection(
-                    m.marker_id, m.corners_px, f.position_m, f.rotation,
-                    m.marker_position_m, f.reprojection_error_px, "fused",
-                )
+                out[k] = replace(out[k], source="fused")
                 continue
             gate_id = self._frame_id(f, {g.marker_id for g in out})
             if gate_id is not None:
@@ -626,6 +638,73 @@ class GateDetector:
                 ))
         out.sort(key=lambda g: g.distance_m)
         return out
+
+    def _fill_plates(self, mask: np.ndarray, gates: list[GateDetection]) -> None:
+        """Paint the markers' white plates into the mask.
+
+        A plate covers the frame's corner from the opening to beyond the bars, so the frame
+        around it is no closed ring (no hole) until it is filled in.
+        """
+        # the quiet zone (a module each side), and a module and a half for its blended edge
+        grow = (self._modules + 5.0) / self._modules
+        scale = self.config.frame.scale
+        for g in gates:
+            if g.source != "marker" or len(g.corners_px) != 4:
+                continue
+            centre = g.corners_px.mean(axis=0)
+            plate = (centre + (g.corners_px - centre) * grow + 0.5) * scale - 0.5
+            cv2.fillConvexPoly(mask, np.round(plate).astype(np.int32), 255)
+
+    def _close_range(
+        self,
+        shape: tuple[int, int],
+        mask: np.ndarray,
+        colour: tuple[int, int, int],
+        found: list[GateDetection],
+    ) -> GateDetection | None:
+        """Return the gate asked for from the sides of its opening in view, or None.
+
+        When it was seen in the last frame, is not found whole now, and is close (its opening
+        was over half the image's height): the opening no longer fits in the view, and its
+        sides in view continue the last pose (frame_cue.track_opening).
+        """
+        cfg = self.config
+        wanted = cfg.expected_id if cfg.selection == "expected_id" else None
+        if wanted is None:
+            recent = [i for i, (_, n, _) in self._last_seen.items() if n == self._frame_no - 1]
+            if not recent:
+                return None
+            wanted = min(recent, key=lambda i: float(np.linalg.norm(self._last_seen[i][0])))
+        last = self._last_seen.get(wanted)
+        frame = cfg.frame_for(wanted)
+        if last is None or last[1] != self._frame_no - 1 or frame.colour_bgr != colour:
+            return None
+        position, _, rotation = last
+        if any(
+            float(np.linalg.norm(g.position_m - position)) < self._match_m(g) for g in found
+        ):
+            return None  # seen whole (or by its marker) this frame
+        side_px = frame.opening_m * float(self.camera_matrix[1, 1]) / max(position[2], 1e-3)
+        if side_px < 0.5 * shape[0]:
+            return None  # not close: a gate lost at range is not guessed at
+        back = position - rotation @ np.array([0.0, 0.0, cfg.frame_depth_m])
+        fit = track_opening(
+            mask, cfg.frame, frame.opening_m / 2.0, frame.outer_size_m / 2.0,
+            cfg.frame_depth_m, rotation, back,
+            self.camera_matrix, self.distortion, shape,
+        )
+        if fit is None:
+            return None
+        r, t, rms, _ = fit
+        if rms > 3.0:
+            return None  # the sides did not fit: better no pose than a wrong one
+        centre = t + r @ np.array([0.0, 0.0, cfg.frame_depth_m])
+        h = frame.opening_m / 2.0
+        inner = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+        corners, _ = cv2.projectPoints(
+            inner, cv2.Rodrigues(r)[0], t, self.camera_matrix, self.distortion
+        )
+        return GateDetection(wanted, corners.reshape(4, 2), centre, r, centre, rms, "frame")
 
     def _frame_ids(self) -> list[int]:
         """Return the gate ids whose frames are looked for (-1: the default frame)."""
@@ -644,7 +723,7 @@ class GateDetector:
         """
         cfg = self.config
         recent = {
-            i: p for i, (p, n) in self._last_seen.items()
+            i: p for i, (p, n, _) in self._last_seen.items()
             if self._frame_no - n <= cfg.frame_keep_frames and i not in used
         }
         near = [
@@ -653,6 +732,8 @@ class GateDetector:
         ]
         if near:
             return min(near)[1]
+        if self._nearer_unseen:
+            return None
         if cfg.selection == "expected_id":
             if cfg.expected_id not in used and cfg.expected_id not in recent:
                 return cfg.expected_id

@@ -170,26 +170,37 @@ def _four_sides(poly: np.ndarray) -> np.ndarray | None:
     return np.roll(quad, -start, axis=0)
 
 
-def find_openings(
-    image: np.ndarray,
-    colour_bgr,
-    cfg: FrameCueConfig,
-    camera_matrix: np.ndarray,
-    distortion: np.ndarray,
-) -> list[Opening]:
-    """Return the square openings of the paint `colour_bgr` in `image`, largest first."""
+def paint_mask(image: np.ndarray, colour_bgr, cfg: FrameCueConfig) -> np.ndarray:
+    """Return the paint's mask at the segmentation scale (cfg.scale), sensor noise removed."""
     h, w = image.shape[:2]
     scale = cfg.scale
     small = image if scale >= 1.0 else cv2.resize(
         image, (int(round(w * scale)), int(round(h * scale))), interpolation=cv2.INTER_AREA
     )
     # a 3x3 median drops the sensor noise's lone pixels (each would be a contour to look at)
-    mask = cv2.medianBlur(colour_mask(small, colour_bgr, cfg), 3)
+    return cv2.medianBlur(colour_mask(small, colour_bgr, cfg), 3)
+
+
+def find_openings(
+    image: np.ndarray,
+    colour_bgr,
+    cfg: FrameCueConfig,
+    camera_matrix: np.ndarray,
+    distortion: np.ndarray,
+    mask: np.ndarray | None = None,
+) -> list[Opening]:
+    """Return the square openings of the paint `colour_bgr` in `image`, largest first.
+
+    Only openings wholly in view; `mask` is paint_mask's (computed when not given).
+    """
+    h, w = image.shape[:2]
+    scale = cfg.scale
+    if mask is None:
+        mask = paint_mask(image, colour_bgr, cfg)
     contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
     if hierarchy is None:
         return []
     min_area = (cfg.min_opening_px * scale) ** 2
-    score = None
     out = []
     for i, info in enumerate(hierarchy[0]):
         parent = int(info[3])
@@ -204,7 +215,9 @@ def find_openings(
             pts[:, 1] > h - 3
         ):
             continue  # cut by the image border: its sides are not all there
-        und = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera_matrix, distortion, P=camera_matrix)
+        und = cv2.undistortPoints(
+            pts.reshape(-1, 1, 2), camera_matrix, distortion, P=camera_matrix
+        )
         # the hull: gates further on, seen through the opening and touching its bars, and the
         # marker's plate in its corner make the hole concave; its hull is the square again
         hull = cv2.convexHull(und.reshape(-1, 2).astype(np.float32))
@@ -223,7 +236,7 @@ def find_openings(
         rays3 = np.concatenate([rays.reshape(-1, 2), np.ones((4, 1))], axis=1)
         quad, _ = cv2.projectPoints(rays3, np.zeros(3), np.zeros(3), camera_matrix, distortion)
         quad = quad.reshape(4, 2)
-        refined = _refine(image, quad, colour_bgr, camera_matrix, distortion, score)
+        refined = _refine(image, quad, colour_bgr, camera_matrix, distortion)
         if refined is None:
             continue
         out.append(Opening(refined, tuple(int(c) for c in colour_bgr)))
@@ -231,7 +244,7 @@ def find_openings(
     return out
 
 
-def _refine(image, quad, colour_bgr, camera_matrix, distortion, _score) -> np.ndarray | None:
+def _refine(image, quad, colour_bgr, camera_matrix, distortion) -> np.ndarray | None:
     """Return the opening's corners from lines fitted to its four sides (refine.py)."""
     h, w = image.shape[:2]
     side = float(np.max(np.ptp(quad, axis=0)))
@@ -250,3 +263,169 @@ def _refine(image, quad, colour_bgr, camera_matrix, distortion, _score) -> np.nd
     if refined is None or float(np.abs(refined - quad).max()) > max(3.0, 0.05 * side):
         return None
     return refined
+
+
+#: the opening's sides in the gate frame (x right, y up), TL TR BR BL order: top, right, ...
+_SIDE_ENDS = np.array(
+    [[[-1, 1], [1, 1]], [[1, 1], [1, -1]], [[1, -1], [-1, -1]], [[-1, -1], [-1, 1]]], float
+)
+#: pose prior of the close-range fit: how far the pose may move from the last one
+PRIOR_ROTATION_RAD = 0.1
+PRIOR_TRANSLATION_M = 0.15
+
+
+def _side_points(
+    mask: np.ndarray, scale: float, shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the paint's outline points (full-res px) and their unit normals toward no paint."""
+    contours, _ = cv2.findContours(mask, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+    pts = [c.reshape(-1, 2) for c in contours if len(c) >= 20]
+    if not pts:
+        return np.empty((0, 2)), np.empty((0, 2))
+    p = np.vstack(pts).astype(np.float64)
+    # the paint's gradient: from paint (255) toward no paint along the blurred mask's slope
+    blur = cv2.GaussianBlur(mask, (5, 5), 0).astype(np.float32)
+    gx = cv2.Sobel(blur, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(blur, cv2.CV_32F, 0, 1, ksize=3)
+    xi, yi = p[:, 0].astype(int), p[:, 1].astype(int)
+    g = -np.stack([gx[yi, xi], gy[yi, xi]], axis=1).astype(np.float64)
+    n = np.linalg.norm(g, axis=1)
+    h, w = mask.shape
+    ok = (n > 1e-3) & (xi > 1) & (yi > 1) & (xi < w - 2) & (yi < h - 2)  # not the border
+    full = (p[ok] + 0.5) / scale - 0.5
+    return full, g[ok] / n[ok, None]
+
+
+def _project_sides(r: np.ndarray, t: np.ndarray, half: float) -> np.ndarray:
+    """Return the 4 sides' ends (4, 2, 2) in normalised (undistorted) image coordinates."""
+    ends = np.concatenate([_SIDE_ENDS * half, np.zeros((4, 2, 1))], axis=2)
+    cam = ends @ r.T + t
+    return cam[..., :2] / cam[..., 2:3]
+
+
+def _model_sides(half: float, outer_half: float, depth: float) -> np.ndarray:
+    """Return the 8 edges of the frame seen from the approach side, (8, 2, 3), gate frame.
+
+    The opening's 4 sides (in the back plane: the bars' back edge) and the frame's 4 outer
+    sides (the front face's outer edge, `depth` toward the camera), from the back plane's centre.
+    """
+    inner = np.concatenate([_SIDE_ENDS * half, np.zeros((4, 2, 1))], axis=2)
+    outer = np.concatenate([_SIDE_ENDS * outer_half, np.full((4, 2, 1), depth)], axis=2)
+    return np.concatenate([inner, outer])
+
+
+def track_opening(
+    mask: np.ndarray,
+    cfg: FrameCueConfig,
+    half_m: float,
+    outer_half_m: float,
+    depth_m: float,
+    rotation: np.ndarray,
+    translation: np.ndarray,
+    camera_matrix: np.ndarray,
+    distortion: np.ndarray,
+    shape: tuple[int, int],
+) -> tuple[np.ndarray, np.ndarray, float, int] | None:
+    """Fit the opening's pose to its sides in view, from the last pose; or return None.
+
+    For an opening too close to be wholly in view (below ~0.55 m on the Tello): the sides still
+    in view (the opening's and the frame's outer ones: a bar's two edges give its distance)
+    hold the pose where they can, and the last pose, as a weak prior (PRIOR_*), holds what they
+    cannot (the height when no top or bottom side is in view). `rotation`, `translation`: the
+    last pose of the opening's back plane (gate frame -> optical). Returns (R, t, rms px, sides
+    used), needing at least two sides.
+    """
+    model = _model_sides(half_m, outer_half_m, depth_m)
+    n_sides = len(model)
+
+    def project(xv: np.ndarray) -> np.ndarray:
+        cam = model @ cv2.Rodrigues(xv[:3])[0].T + xv[3:]
+        return cam[..., :2] / np.maximum(cam[..., 2:3], 1e-6)
+
+    pts, normals = _side_points(mask, cfg.scale, shape)
+    if len(pts) < 20:
+        return None
+    f = float(camera_matrix[0, 0])
+    und = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera_matrix, distortion).reshape(-1, 2)
+    rvec0 = cv2.Rodrigues(rotation)[0].reshape(3)
+    x = np.concatenate([rvec0, translation])
+    r_prior, t_prior = rotation, translation
+    # the paint lies outside the opening: a side's points have their "no paint" normal
+    # pointing into the opening (`agree` below)
+
+    def assign(xv: np.ndarray, tol_px: float) -> list[np.ndarray]:
+        r = cv2.Rodrigues(xv[:3])[0]
+        ends = project(xv)
+        centre = _project_sides(r, xv[3:], 0.0)[0, 0]
+        groups = []
+        for k in range(n_sides):
+            a, b = ends[k]
+            d = b - a
+            length = float(np.linalg.norm(d))
+            if length < 1e-9:
+                groups.append(np.empty((0, 2)))
+                continue
+            u = d / length
+            rel = und - a
+            along = rel @ u
+            across = rel[:, 0] * u[1] - rel[:, 1] * u[0]
+            # no paint: into the opening from its sides, away from the frame at its outer sides
+            mid = 0.5 * (a + b)
+            into = (centre - mid) * (1.0 if k < 4 else -1.0)
+            into = into / max(float(np.linalg.norm(into)), 1e-9)
+            # normals are in distorted pixels; close to undistorted directions near the edge
+            agree = normals @ into > 0.7
+            near = (np.abs(across) * f < tol_px) & (along > 0.03 * length) & (
+                along < 0.97 * length
+            )
+            groups.append(und[near & agree])
+        return groups
+
+    def residuals(xv: np.ndarray, groups: list[np.ndarray]) -> np.ndarray:
+        r = cv2.Rodrigues(xv[:3])[0]
+        ends = project(xv)
+        res = []
+        for k in range(n_sides):
+            q = groups[k]
+            if not len(q):
+                continue
+            a, b = ends[k]
+            d = b - a
+            n = np.array([d[1], -d[0]]) / max(float(np.linalg.norm(d)), 1e-12)
+            res.append(((q - a) @ n) * f / math.sqrt(len(q)) * 4.0)  # each side weighs alike
+        dr = cv2.Rodrigues(r_prior.T @ r)[0].reshape(3) / PRIOR_ROTATION_RAD
+        res.append(dr)
+        res.append((xv[3:] - t_prior) / PRIOR_TRANSLATION_M)
+        return np.concatenate(res)
+
+    groups: list[np.ndarray] = []
+    for tol in (60.0, 25.0, 10.0, 6.0):  # px: reassign as the pose settles
+        groups = assign(x, tol)
+        for _ in range(6):  # Gauss-Newton, numerical Jacobian
+            r0 = residuals(x, groups)
+            jac = np.empty((len(r0), 6))
+            for j in range(6):
+                dx = np.zeros(6)
+                dx[j] = 1e-6
+                jac[:, j] = (residuals(x + dx, groups) - r0) / 1e-6
+            try:
+                step = np.linalg.lstsq(jac, -r0, rcond=None)[0]
+            except np.linalg.LinAlgError:
+                return None
+            x = x + step
+            if float(np.abs(step).max()) < 1e-6:
+                break
+    used = sum(1 for g in groups if len(g) >= 10)
+    if used < 2 or not x[5] > 0:
+        return None
+    r = cv2.Rodrigues(x[:3])[0]
+    ends = project(x)
+    errs = []
+    for k in range(n_sides):
+        if len(groups[k]):
+            a, b = ends[k]
+            d = b - a
+            n = np.array([d[1], -d[0]]) / max(float(np.linalg.norm(d)), 1e-12)
+            errs.append(((groups[k] - a) @ n) * f)
+    rms = float(np.sqrt(np.mean(np.concatenate(errs) ** 2)))
+    return r, x[3:].copy(), rms, used

@@ -1,0 +1,147 @@
+"""The frame cue: a gate's pose from its coloured opening, in rendered images.
+
+What a user cares about: the pose error (mm, deg) against the truth per distance, in both
+lighting presets; that with markers the pose does not stop where the marker leaves the view;
+that the cue runs only when it is needed (the marker path keeps its speed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+
+import numpy as np
+import pytest
+
+from gate_perception.detector import ConfigError, DetectorConfig, GateDetector
+from gate_perception.frame_cue import find_openings, FrameCueConfig
+from gate_perception.track_geometry import cues_from_track
+from tello_common.calibration import load_calibration
+from tello_common.paths import default_camera_file, params_dir
+from tello_common.track import load_track
+from tello_sim.camera import CameraRenderer, gate_pose_in_optical
+
+CAL = load_calibration(default_camera_file())
+MARKERLESS = "three_gates_markerless.yaml"
+MARKED = "three_gates.yaml"
+LATERAL_M, BELOW_M = 0.05, 0.03  # off the gate's centre line, as a real approach is
+
+
+def _detector(track_name: str, **overrides) -> GateDetector:
+    cues = cues_from_track(str(params_dir() / "tracks" / track_name))
+    cfg = DetectorConfig(
+        dictionary=cues.dictionary,
+        geometry_by_id=cues.geometry_by_id,
+        only_known_ids=True,
+        markers=cues.markers,
+        frame_geometry_by_id=cues.frames_by_id,
+        selection="expected_id",
+        expected_id=0,
+    )
+    return GateDetector(replace(cfg, **overrides), CAL.camera_matrix, CAL.distortion)
+
+
+def _view(renderer: CameraRenderer, distance_m: float, yaw_off: float = 0.03):
+    """Render gate 0 from `distance_m` before it; return (image, true centre, true rotation)."""
+    gate = renderer.track.gates[0]
+    pos = gate.position - distance_m * gate.normal + LATERAL_M * gate.right
+    pos = pos - np.array([0.0, 0.0, BELOW_M])
+    image = renderer.render(pos, gate.yaw_rad + yaw_off, velocity_world=0.6 * gate.normal)
+    p, r = gate_pose_in_optical(gate, pos, gate.yaw_rad + yaw_off)
+    return image, p, r
+
+
+def _yaw_error_deg(r: np.ndarray, truth: np.ndarray) -> float:
+    d = r @ truth.T
+    return abs(math.degrees(math.atan2(d[0, 2], d[0, 0])))
+
+
+@pytest.fixture(scope="module", params=["daylight", "artificial"])
+def markerless(request):
+    track = load_track(params_dir() / "tracks" / MARKERLESS)
+    return CameraRenderer(track, CAL, lighting=request.param, seed=3)
+
+
+# distance along the gate's normal -> (position error mm, yaw error deg) bounds; measured
+# (test/benchmarks/bench_frame_cue.py, both presets): <= 23 mm / 6.2 deg at 2-2.6 m, <= 7 mm /
+# 5.2 deg at 1-1.5 m, <= 5 mm / 2.7 deg at 0.7-1 m, <= 4 mm / 1 deg at 0.5-0.7 m
+BOUNDS = {2.5: (30.0, 8.0), 1.5: (15.0, 6.0), 1.0: (10.0, 6.0), 0.7: (8.0, 3.0), 0.6: (6.0, 2.0)}
+
+
+@pytest.mark.parametrize("distance_m", sorted(BOUNDS, reverse=True))
+def test_frame_cue_pose_error_against_the_truth(markerless, distance_m):
+    image, p, r = _view(markerless, distance_m)
+    result = _detector(MARKERLESS).detect(image)
+    gate = result.chosen
+    assert gate is not None, f"no pose at {distance_m} m"
+    assert (gate.marker_id, gate.source) == (0, "frame")
+    max_mm, max_deg = BOUNDS[distance_m]
+    assert float(np.linalg.norm(gate.position_m - p)) * 1e3 < max_mm
+    assert _yaw_error_deg(gate.rotation, r) < max_deg
+
+
+def test_the_pose_goes_on_below_the_whole_opening(markerless):
+    """Below ~0.5 m the opening no longer fits in the view; its sides in view carry the pose.
+
+    An approach from 0.8 m, 2 cm a frame: a pose in every frame down to 0.46 m (5 cm off the
+    centre line, the last where two of the frame's edges are in view), within 10 mm.
+    """
+    det = _detector(MARKERLESS)
+    whole = []
+    for d in np.arange(0.80, 0.455, -0.02):
+        image, p, _ = _view(markerless, float(d))
+        gate = det.detect(image).chosen
+        assert gate is not None and gate.marker_id == 0, f"no pose at {d:.2f} m"
+        assert float(np.linalg.norm(gate.position_m - p)) * 1e3 < 10.0, f"at {d:.2f} m"
+        openings = find_openings(
+            image, (20, 110, 245), FrameCueConfig(), CAL.camera_matrix, CAL.distortion
+        )
+        whole.append(any(o.side_px > 400 for o in openings))  # gate 0's, not one beyond
+    assert whole[0] and not whole[-1], "the opening is whole at first, the fit carries the end"
+
+
+def test_a_gate_too_close_to_be_whole_is_not_taken_for_one_beyond(markerless):
+    """Without a last pose, gate 0 cut by the view's border leaves gate 1 whole behind it.
+
+    That opening is not gate 0, and with no gate continued it gets no id: no pose.
+    """
+    image, _, _ = _view(markerless, 0.5)
+    assert _detector(MARKERLESS).detect(image).chosen is None
+
+
+def test_fusion_keeps_a_pose_when_the_marker_leaves_the_view():
+    """With markers: the marker alone loses the gate close up, the frame cue does not."""
+    track = load_track(params_dir() / "tracks" / MARKED)
+    renderer = CameraRenderer(track, CAL, lighting="artificial", seed=3)
+    fused, alone = _detector(MARKED), _detector(MARKED, frame_cue=False)
+    lost_alone, sources = 0, set()
+    for d in np.arange(1.2, 0.455, -0.02):
+        image, p, _ = _view(renderer, float(d))
+        gate = fused.detect(image).chosen
+        assert gate is not None and gate.marker_id == 0, f"no pose at {d:.2f} m"
+        assert float(np.linalg.norm(gate.position_m - p)) * 1e3 < 10.0, f"at {d:.2f} m"
+        sources.add(gate.source)
+        lost_alone += alone.detect(image).chosen is None
+    assert lost_alone >= 3, "the marker alone should lose the gate close up"
+    assert {"fused", "frame"} <= sources
+
+
+def test_the_frame_cue_runs_only_when_needed():
+    """At range with the marker in view the frame cue does not run; lost, it does."""
+    track = load_track(params_dir() / "tracks" / MARKED)
+    renderer = CameraRenderer(track, CAL, lighting="daylight", seed=3)
+    det = _detector(MARKED)
+    image, _, _ = _view(renderer, 1.8)
+    result = det.detect(image)
+    assert result.chosen is not None and result.chosen.source == "marker"
+    assert "+frame" not in result.mode
+    wall = renderer.render(np.array([0.5, 0.0, 1.0]), math.pi)  # the back wall: no gate
+    result = det.detect(wall)
+    assert result.chosen is None and result.mode.endswith("+frame")
+
+
+def test_bad_frame_cue_settings_are_refused():
+    with pytest.raises(ConfigError, match="frame_hue_tolerance_deg"):
+        DetectorConfig(frame=FrameCueConfig(hue_tolerance_deg=0.0)).validate()
+    with pytest.raises(ConfigError, match="frame_cue must be on"):
+        DetectorConfig(markers=False, frame_cue=False).validate()
