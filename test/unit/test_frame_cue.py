@@ -62,10 +62,12 @@ def markerless(request):
     return CameraRenderer(track, CAL, lighting=request.param, seed=3)
 
 
-# distance along the gate's normal -> (position error mm, yaw error deg) bounds; measured
+# distance along the gate's normal -> (position error mm, yaw error deg) bounds, one image each
+# (closer, the opening touches the view's border: a fresh detector has no pose to continue, see
+# the approach below); measured
 # (test/benchmarks/bench_frame_cue.py, both presets): <= 23 mm / 6.2 deg at 2-2.6 m, <= 7 mm /
 # 5.2 deg at 1-1.5 m, <= 5 mm / 2.7 deg at 0.7-1 m, <= 4 mm / 1 deg at 0.5-0.7 m
-BOUNDS = {2.5: (30.0, 8.0), 1.5: (15.0, 6.0), 1.0: (10.0, 6.0), 0.7: (8.0, 3.0), 0.6: (6.0, 2.0)}
+BOUNDS = {2.5: (30.0, 8.0), 1.5: (15.0, 6.0), 1.0: (10.0, 6.0), 0.8: (8.0, 3.0), 0.7: (6.0, 3.0)}
 
 
 @pytest.mark.parametrize("distance_m", sorted(BOUNDS, reverse=True))

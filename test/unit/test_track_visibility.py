@@ -80,6 +80,12 @@ def test_next_marker_in_view_after_each_pass(path, calib):
     track = load_track(path)
     for gate in track.gates:
         position, yaw = viewpoint(track, gate.index)
+        if not gate.has_marker:  # the frame cue needs the whole frame in view
+            frame = square(gate, gate.position, gate.outer_size / 2)
+            assert in_image(project(frame, position, yaw, calib), calib), (
+                f"{path.name}: gate {gate.index} (no marker) not wholly in view"
+            )
+            continue
         bits = cv2.aruco.getPredefinedDictionary(
             getattr(cv2.aruco, gate.marker_dictionary)
         ).markerSize
