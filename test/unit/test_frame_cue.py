@@ -136,10 +136,10 @@ def test_the_frame_cue_runs_only_when_needed():
     image, _, _ = _view(renderer, 1.8)
     result = det.detect(image)
     assert result.chosen is not None and result.chosen.source == "marker"
-    assert "+frame" not in result.mode
+    assert not result.frame_cue
     wall = renderer.render(np.array([0.5, 0.0, 1.0]), math.pi)  # the back wall: no gate
     result = det.detect(wall)
-    assert result.chosen is None and result.mode.endswith("+frame")
+    assert result.chosen is None and result.frame_cue
 
 
 def test_bad_frame_cue_settings_are_refused():

@@ -295,8 +295,9 @@ class DetectionResult:
     chosen: GateDetection | None  # by the selection mode; None when no (matching) gate
     detect_ms: float  # wall time of detect(), conversion to gray included
     #: "roi" (tracked windows only), "full" (a full-frame search ran) or "none" (no marker
-    #: search: a track without markers); "+frame" when the frame cue ran too
+    #: search: a track without markers)
     mode: str
+    frame_cue: bool = False  # the frame cue ran on this image
 
 
 def markers_from_aruco(
@@ -562,12 +563,13 @@ class GateDetector:
         gates.sort(key=lambda g: g.distance_m)
         self._update_tracks(markers)
         chosen = select_gate(gates, cfg.selection, cfg.expected_id, cfg.lookahead_id)
+        frame_ran = False
         if cfg.frame_cue and image.ndim == 3 and (
             chosen is None or chosen.distance_m < cfg.frame_cue_near_m
         ):
             gates = self._with_frames(image, gates)
             chosen = select_gate(gates, cfg.selection, cfg.expected_id, cfg.lookahead_id)
-            mode += "+frame"
+            frame_ran = True
         for g in gates:
             self._last_seen[g.marker_id] = (g.position_m, self._frame_no, g.rotation)
         return DetectionResult(
@@ -575,6 +577,7 @@ class GateDetector:
             chosen=chosen,
             detect_ms=(time.perf_counter() - start) * 1e3,
             mode=mode,
+            frame_cue=frame_ran,
         )
 
     # --- the frame cue ------------------------------------------------------------------------
@@ -717,15 +720,20 @@ class GateDetector:
     def _frame_id(self, f: GateDetection, used: set[int]) -> int | None:
         """Return the id of the gate an opening without a marker is, or None (not reported).
 
-        The gate it continues (last seen within frame_keep_frames, within frame_match_m);
-        else the expected gate, unless that one was seen elsewhere just now (then the opening is
-        the lookahead gate, when one is set); with one id for every gate, that id.
+        The gate it continues (last seen within frame_keep_frames, within frame_match_m; in
+        expected_id mode only the expected or lookahead gate); else the expected gate, unless
+        that one was seen elsewhere just now (then the opening is the lookahead gate, when one
+        is set); with one id for every gate, that id.
         """
         cfg = self.config
         recent = {
             i: p for i, (p, n, _) in self._last_seen.items()
             if self._frame_no - n <= cfg.frame_keep_frames and i not in used
         }
+        if cfg.selection == "expected_id":
+            # only the gates asked for: a gate passed (the runner moved on) is not continued,
+            # or the next one, seen where it was, would keep its id
+            recent = {i: p for i, p in recent.items() if i in (cfg.expected_id, cfg.lookahead_id)}
         near = [
             (float(np.linalg.norm(p - f.position_m)), i) for i, p in recent.items()
             if float(np.linalg.norm(p - f.position_m)) < self._match_m(f)

@@ -204,7 +204,8 @@ class GateDetectorNode(Node):
         self._publish(msg, image, result)
         self._detect_ms.append(result.detect_ms)
         self.get_logger().debug(
-            f"detect {result.detect_ms:.2f} ms ({result.mode}), {len(result.gates)} gates"
+            f"detect {result.detect_ms:.2f} ms ({result.mode}"
+            f"{', frame cue' if result.frame_cue else ''}), {len(result.gates)} gates"
         )
         now = time.monotonic()
         if now - self._last_stats >= self._params["stats_period_s"] and self._detect_ms:
