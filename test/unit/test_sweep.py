@@ -215,3 +215,20 @@ def test_every_strategy_has_a_tuning_space_around_what_we_fly() -> None:
             assert check_override("race_controller", key, hi) is None
             # the study starts from the flown values: they must lie inside the space
             assert lo <= flown[key] <= hi, (key, flown[key])
+
+
+def test_detector_settings_reach_the_spec_and_bad_ones_are_exit_2(tmp_path, capsys) -> None:
+    plain = RaceSpec("racing_line", "three_gates.yaml", realism="real", seed=1)
+    cue = RaceSpec(
+        "racing_line", "three_gates.yaml", realism="real", seed=1,
+        detector_set=(("frame_cue", False),),
+    )
+    assert plain.key() == "00e5394fc0e72d46" and cue.key() != plain.key()
+    assert cue.as_dict()["detector_set"] == {"frame_cue": False}
+    for setting, named in (("no_such=1", "no_such"), ("frame_cue=3", "frame_cue")):
+        assert (
+            sweep_main(["sweep", "--detector-set", setting, "--out", str(tmp_path), "--quiet"])
+            == 2
+        )
+        assert named in capsys.readouterr().err
+    assert not (tmp_path / "races.jsonl").exists()

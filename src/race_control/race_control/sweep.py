@@ -42,6 +42,8 @@ class RaceSpec:
     #: realism field overrides on top of the preset, sorted (field, value) pairs: an effect
     #: switched off to see what it costs (`bench_race.py --attribute`), or a fault
     realism_set: tuple[tuple[str, Any], ...] = ()
+    #: detector (DetectorConfig) field overrides, sorted pairs, e.g. (("frame_cue", True),)
+    detector_set: tuple[tuple[str, Any], ...] = ()
 
     def key(self) -> str:
         """Return a stable id of the race: the same spec always has the same key."""
@@ -52,10 +54,11 @@ class RaceSpec:
         """Return the spec as JSON-ready data (overrides as a mapping)."""
         d = asdict(self)
         d["overrides"] = dict(self.overrides)
-        if self.realism_set:
-            d["realism_set"] = dict(self.realism_set)
-        else:
-            del d["realism_set"]  # races of the plain presets keep the keys they had
+        for name in ("realism_set", "detector_set"):
+            if d[name]:
+                d[name] = dict(d[name])
+            else:
+                del d[name]  # races without settings keep the keys they had
         return d
 
 
@@ -79,6 +82,8 @@ class Matrix:
     timeout_s: float = 90.0
     #: realism field overrides applied to every race (RaceSpec.realism_set)
     realism_set: Mapping[str, Any] = field(default_factory=dict)
+    #: detector field overrides applied to every race (RaceSpec.detector_set)
+    detector_set: Mapping[str, Any] = field(default_factory=dict)
 
     def races(self) -> list[RaceSpec]:
         """Every race of the matrix."""
@@ -101,6 +106,7 @@ class Matrix:
                         overrides=tuple(sorted(overrides.items())),
                         timeout_s=self.timeout_s,
                         realism_set=tuple(sorted(self.realism_set.items())),
+                        detector_set=tuple(sorted(self.detector_set.items())),
                     )
                 )
         return out
@@ -125,6 +131,7 @@ def run_race(spec: RaceSpec) -> dict[str, Any]:
             timeout_s=spec.timeout_s,
             realism=spec.realism,
             realism_set=dict(spec.realism_set),
+            detector_params=dict(spec.detector_set),
         )
     except Exception as exc:  # noqa: BLE001 - a bad race must not end the sweep; its row says why
         row.update(

@@ -125,6 +125,15 @@ def build_parser() -> argparse.ArgumentParser:
         "camera_pitch_deg_range=[0,0] or dead_time_s=0 (repeatable)",
     )
     s.add_argument(
+        "--detector-set",
+        dest="detector_set",
+        action="append",
+        type=_setting,
+        default=[],
+        metavar="FIELD=V",
+        help="a detector setting for every race, e.g. frame_cue=true (repeatable)",
+    )
+    s.add_argument(
         "--by",
         default="realism,strategy,lighting",
         help="summary groups, comma-separated race fields",
@@ -165,6 +174,8 @@ def sweep_main(args) -> int:
     )
     if not reason:
         reason = _check_realism(args.realism, dict(args.realism_set))
+    if not reason:
+        reason = _check_detector(dict(args.detector_set))
     if reason:
         print(f"tello-race sweep: {reason}", file=sys.stderr)
         return EXIT_CONFIG
@@ -178,6 +189,7 @@ def sweep_main(args) -> int:
         fixed_overrides=fixed,
         timeout_s=args.timeout,
         realism_set=dict(args.realism_set),
+        detector_set=dict(args.detector_set),
     )
     out = Path(args.out)
     run = run_sweep(matrix, out, jobs=args.jobs, ray_address=args.ray, progress=not args.quiet)
@@ -225,6 +237,22 @@ def _check_realism(presets: Sequence[str], settings: dict[str, Any]) -> str | No
             with_overrides(preset(name), settings)
         except (ValueError, TypeError) as exc:
             return str(exc)
+    return None
+
+
+def _check_detector(settings: dict[str, Any]) -> str | None:
+    """Return why detector settings are invalid (unknown field, bad value), or None."""
+    from dataclasses import fields
+
+    from gate_perception.detector import DetectorConfig
+
+    known = {f.name for f in fields(DetectorConfig)}
+    for key, value in settings.items():
+        if key not in known:
+            return f"unknown detector setting {key!r}; known: {', '.join(sorted(known))}"
+        default = getattr(DetectorConfig, key, None)
+        if isinstance(default, bool) and not isinstance(value, bool):
+            return f"detector setting {key} must be true or false, got {value!r}"
     return None
 
 
