@@ -677,6 +677,13 @@ def main(argv=None) -> int:
         help="instead of the matrix: the kind world with each effect of the real one added "
         "alone (every strategy, track, lighting and seed), the gates each effect costs",
     )
+    p.add_argument(
+        "--detector-set",
+        action="append",
+        default=[],
+        metavar="FIELD=V",
+        help="a detector setting for every race of the sweep, e.g. frame_cue=false",
+    )
     p.add_argument("--realtime-factor", type=float, default=1.0)
     p.add_argument("--timeout", type=float, default=120.0, help="sim seconds per race")
     p.add_argument("--out", default=str(REPO / "out" / "bench"))
@@ -688,6 +695,11 @@ def main(argv=None) -> int:
         "ROS domain, 2 on 2 cores: ~1.15 cores per race, so the sim may fall below real time)",
     )
     a = p.parse_args(argv)
+    import yaml
+
+    detector_set = {
+        k.strip(): yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.detector_set)
+    }
     tracks = ["three_gates"] if a.quick else a.tracks.split(",")
     seeds = list(range(a.first_seed, a.first_seed + (2 if a.quick else a.seeds)))
     strategies = a.strategies.split(",")
@@ -716,6 +728,7 @@ def main(argv=None) -> int:
         "timeout_s": a.timeout,
         "planned": len(plan),
         "cpu_count": os.cpu_count(),
+        "detector_set": detector_set,
     }
     doc: dict = {"config": config}
     if a.ablate:
@@ -753,6 +766,7 @@ def main(argv=None) -> int:
             realisms=worlds,
             seeds=seeds,
             timeout_s=a.timeout,
+            detector_set=detector_set,
         )
         run = run_sweep(matrix, sweep_dir, jobs=jobs)
         races = [row_from_sweep(r) for r in run.rows]
