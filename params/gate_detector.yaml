@@ -48,9 +48,10 @@
     # head-on IPPE ambiguity: weigh the two solutions by how upright the gate stands [read-
     # only]
     upright_prior: true
-    # the gate's coloured opening as a second cue: its pose where the marker is out of view,
-    # close (< frame_cue_near_m) or absent (a track without markers) [read-only]
-    frame_cue: true
+    # the gate's coloured opening as a second cue: its pose where the marker is out of view or
+    # close (< frame_cue_near_m). Off by default on tracks with markers until the race matrix
+    # is measured with it; always on for a track without markers [read-only]
+    frame_cue: false
     # run the frame cue also while the marker's gate is nearer than this (the marker leaves the
     # view ~0.7 m out) [read-only]
     frame_cue_near_m: 1.0

@@ -58,6 +58,7 @@ def detector(track_name: str, **overrides) -> GateDetector:
         frame_geometry_by_id=cues.frames_by_id,
         selection="expected_id",
         expected_id=0,
+        frame_cue=True,
     )
     return GateDetector(replace(cfg, **overrides), cal.camera_matrix, cal.distortion)
 

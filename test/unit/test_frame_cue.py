@@ -37,6 +37,7 @@ def _detector(track_name: str, **overrides) -> GateDetector:
         frame_geometry_by_id=cues.frames_by_id,
         selection="expected_id",
         expected_id=0,
+        frame_cue=True,
     )
     return GateDetector(replace(cfg, **overrides), CAL.camera_matrix, CAL.distortion)
 

@@ -163,7 +163,9 @@ class DetectorConfig:
     aruco_parameters: Mapping[str, float] = field(default_factory=dict)
     # --- the frame cue (frame_cue.py) ---
     markers: bool = True  # search ArUco markers (False: a track without markers)
-    frame_cue: bool = True  # the gate's coloured opening as a second cue
+    #: the gate's coloured opening as a second cue. Off by default on tracks with markers: the
+    #: published race matrix was measured without it (on for a track without markers)
+    frame_cue: bool = False
     #: the frame cue runs when the marker's gate is nearer than this (or not seen at all)
     frame_cue_near_m: float = 1.0
     frame_geometry: FrameGeometry = FrameGeometry()

@@ -119,7 +119,7 @@ class GateDetectorNode(Node):
             geometry_by_id=by_id,
             only_known_ids=bool(by_id) or not cues.markers,
             markers=cues.markers,
-            frame_cue=v["frame_cue"],
+            frame_cue=v["frame_cue"] or not cues.markers,  # a markerless track: the only cue
             frame_cue_near_m=v["frame_cue_near_m"],
             frame_geometry=FrameGeometry(colour_bgr=(colour[2], colour[1], colour[0])),
             frame_geometry_by_id=cues.frames_by_id,

@@ -56,8 +56,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _ro("edge_refine", True, "corners from lines fitted to the marker's outer edges"),
     _ro("upright_prior", True, "head-on IPPE ambiguity: weigh the two solutions by how upright "
         "the gate stands"),
-    _ro("frame_cue", True, "the gate's coloured opening as a second cue: its pose where the "
-        "marker is out of view, close (< frame_cue_near_m) or absent (a track without markers)"),
+    _ro("frame_cue", False, "the gate's coloured opening as a second cue: its pose where the "
+        "marker is out of view or close (< frame_cue_near_m). Off by default on tracks with "
+        "markers until the race matrix is measured with it; always on for a track without "
+        "markers"),
     _ro("frame_cue_near_m", 1.0, "run the frame cue also while the marker's gate is nearer "
         "than this (the marker leaves the view ~0.7 m out)", range=(0.0, 10.0)),
     _ro("frame_colour", "orange", "the frames' paint without a track (a colour name or "

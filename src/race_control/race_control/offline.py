@@ -144,7 +144,7 @@ def fly_offline(
             only_known_ids=True,
             markers=cues.markers,
             frame_geometry_by_id=cues.frames_by_id,
-            **dict(detector_params or {}),
+            **{"frame_cue": not cues.markers, **dict(detector_params or {})},
             selection="expected_id" if ids else "nearest",
             expected_id=ids[0] if ids else -1,
         ),
