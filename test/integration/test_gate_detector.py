@@ -6,6 +6,7 @@ A hovering drone 1.5 m in front of a gate gets gate_pose stamped with the image'
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -189,6 +190,11 @@ def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(
             if seconds_from_stamp(m.header.stamp) == stamp
         )
         stamp += 1.0
+    # ~/reset forgets the tracks and names the last frame answered before it (the runner
+    # records that stamp so a replay resets after the same frame)
+    reply = probe.call(Trigger, f"{NS}/gate_detector/reset", timeout_s=10.0)
+    assert reply.success
+    assert json.loads(reply.message) == {"after_stamp_ns": int((stamp - 1.0) * 1e9)}
     # bad frames: each one until its warning shows (best effort may drop a 2 MB frame)
     for msg, why in (
         (bad, "unsupported encoding 'yuv422'"),

@@ -3,7 +3,10 @@
 One race for both (8 s after start, images at 10 Hz to keep the raw frames ~300 MB): the bag
 must open in rosbags' reader and in the mcap reader with its ROS 2 decoder, hold every topic of
 the race with counts and stamps that agree with what the race itself reported, and a replay
-from its raw frames must reproduce every recorded gate pose (same image stamps, within 1 mm).
+from its raw frames must reproduce every recorded gate pose from the detector's reset before
+takeoff on (same image stamps, within 1 mm). Before the reset the race's detector may have
+answered frames the recorder had not yet heard (DDS discovery on a loaded machine): CI once saw
+1.4 mm there.
 """
 from __future__ import annotations
 
@@ -137,7 +140,10 @@ def test_replay_reproduces_the_recorded_gate_poses(race, tmp_path):
     report = json.loads((replay_out / "report.json").read_text())
     r = report["replay"]
     assert r["images"] == f"{NS}/image_raw" and r["frames_unanswered"] == 0
+    # every frame the race's detector answered after its reset (before takeoff) is in the bag
+    assert r["frames_answered_not_in_bag"] == 0, r
     g = r["gate_pose"]
+    assert g["compared_after_stamp_ns"] is not None, "the race recorded no detector reset"
     assert g["recorded"] > 20
     assert g["matched"] == g["recorded"] == g["replayed"], g     # the same frames had a gate
     assert g["diff_mm_max"] < 1.0, g

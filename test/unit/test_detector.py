@@ -252,6 +252,24 @@ def test_tracking_gives_the_same_pose_as_full_frame(single, start_m, step_m):
     assert modes[0] == "full" and modes.count("roi") >= 9, modes
 
 
+def test_reset_makes_the_next_frame_as_the_first(single):
+    """After reset() a detector answers exactly as a new one (the replay relies on it)."""
+    gate, renderers = single
+    images = [renderers["daylight"].render(*drone_looking_at_marker(gate, 1.6 - 0.05 * i, 3.0))
+              for i in range(5)]
+    used = GateDetector(config_for(gate), K, D)
+    for image in images[:3]:
+        used.detect(image)
+    assert used.detect(images[3]).mode == "roi"
+    used.reset()
+    fresh = GateDetector(config_for(gate), K, D)
+    for image in images[3:]:
+        a, b = used.detect(image), fresh.detect(image)
+        assert a.mode == b.mode
+        assert np.array_equal(a.chosen.position_m, b.chosen.position_m)
+    assert a.mode == "roi"
+
+
 def test_tracking_falls_back_to_full_frame_when_the_marker_jumps(single):
     gate, renderers = single
     det = GateDetector(config_for(gate), K, D)

@@ -524,10 +524,11 @@ class GateDetector:
         return entry[0]
 
     def reset(self) -> None:
-        """Forget the tracks (e.g. after a gap in the stream)."""
+        """Forget the tracks (e.g. after a gap in the stream): the next frame is as the first."""
         self._tracks = []
         self._frames_since_full = 0
         self._last_seen = {}
+        self._nearer_unseen = False
 
     # --- detection -------------------------------------------------------------------------
     def detect(self, image: np.ndarray) -> DetectionResult:

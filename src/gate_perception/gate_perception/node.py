@@ -9,11 +9,18 @@ Bad input never ends the process (gate_perception.guard): a camera_info that can
 rejected with a throttled warning naming the field (the intrinsics in use stay: the last good
 camera_info, else the camera file); a frame whose size is not the calibration's is skipped with
 a warning, never measured; an unexpected error inside the detector skips that one frame.
+
+`~/reset` (std_srvs/Trigger) forgets the tracks, as at start-up, and answers with the image
+stamp of the last frame answered before it (JSON `{"after_stamp_ns": ...}`): the runner resets
+the detector before takeoff and records that stamp, so a replay of the bag starts the
+detector's history at the same frame (frames it answered before the bag heard it are no
+longer part of that history).
 """
 
 from __future__ import annotations
 
 from collections import deque
+import json
 from pathlib import Path
 import statistics
 import sys
@@ -25,6 +32,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
 
 from tello_common.calibration import CalibrationError, load_calibration
 from tello_common.params import ConfigError
@@ -68,6 +76,8 @@ class GateDetectorNode(Node):
         )
         self._guard = GuardedDetector(self._detector, self._fallback)
         self._camera_info_seen = False
+        #: image stamp of the last frame answered (the reset service's answer)
+        self._last_answered_ns: int | None = None
         self._detect_ms: deque[float] = deque(maxlen=1000)
         self._last_stats = time.monotonic()
 
@@ -81,6 +91,7 @@ class GateDetectorNode(Node):
             CameraInfo, "camera_info", self._on_camera_info, qos_profile_sensor_data
         )
         self.create_subscription(Image, "image_raw", self._on_image, qos_profile_sensor_data)
+        self.create_service(Trigger, "~/reset", self._on_reset)
         self.get_logger().info(
             f"gate_detector: "
             f"{self.config.dictionary if self.config.markers else 'no markers (frames only)'}, "
@@ -183,6 +194,14 @@ class GateDetectorNode(Node):
             size = self._guard.intrinsics.size_text
             self.get_logger().info(f"intrinsics from camera_info ({size})")
 
+    def _on_reset(self, _request, response):
+        """Forget the tracks; answer with the stamp of the last frame answered before."""
+        self._detector.reset()
+        response.success = True
+        response.message = json.dumps({"after_stamp_ns": self._last_answered_ns})
+        self.get_logger().info(f"tracks reset after frame stamp {self._last_answered_ns} ns")
+        return response
+
     def _on_image(self, msg: Image) -> None:
         try:
             image = image_from_fields(msg.encoding, msg.width, msg.height, msg.step, msg.data)
@@ -202,6 +221,7 @@ class GateDetectorNode(Node):
                 self.get_logger().warning(str(exc))
             return
         self._publish(msg, image, result)
+        self._last_answered_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self._detect_ms.append(result.detect_ms)
         self.get_logger().debug(
             f"detect {result.detect_ms:.2f} ms ({result.mode}"

@@ -19,6 +19,8 @@ from .processes import NodeProcess, ros_env, start_node, stop_all
 
 #: the node that flies (takeoff, land) in each mode
 DRONE_NODE = {"sim": "tello_sim", "tello": "tello_driver"}
+#: the detector's std_srvs/Trigger that forgets its tracks (answer: the last frame's stamp)
+DETECTOR_RESET = "gate_detector/reset"
 
 
 @dataclass

@@ -39,6 +39,11 @@ DISCOVERY_CHECK_S = 0.25
 #: the Trigger services of the race, their clients made up front: a client made when it is
 #: needed first has to discover its service (~0.2 s), which a landing must not wait for
 TRIGGER_SERVICES = ("takeoff", "land", "start", "stop")
+#: best effort like the camera, but 30 frames deep (1-3 s): the recorder behind it (a JPEG and
+#: a bag write per frame) may stall on a loaded machine, and a frame the detector answered but
+#: the bag lost is one a replay cannot reproduce (up to ~60 MB of raw frames when it does)
+_IMAGE_QOS = QoSProfile(depth=30, reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
 
 
 def _latched(depth: int) -> QoSProfile:
@@ -122,7 +127,7 @@ class Monitor:
         n.create_subscription(CameraInfo, "camera_info", self._on_camera_info,
                               qos_profile_sensor_data)
         if video:
-            n.create_subscription(Image, "image_raw", self._on_image, qos_profile_sensor_data)
+            n.create_subscription(Image, "image_raw", self._on_image, _IMAGE_QOS)
 
     def _spin(self) -> None:
         while not self._stop and self.context.ok():

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import importlib.util
+import json
 import math
 import os
 from pathlib import Path
@@ -23,7 +24,7 @@ from typing import Callable
 
 from .course import expected_ids, GateOrder
 from .estimate_error import error_summary
-from .graph import DRONE_NODE, ExitWatch, graph_env, graph_specs, start_graph
+from .graph import DETECTOR_RESET, DRONE_NODE, ExitWatch, graph_env, graph_specs, start_graph
 from .monitor import Monitor
 from .plots import draw_track
 from .processes import NodeProcess, stop_all
@@ -135,6 +136,7 @@ class Race:
         self._start()
         self._wait_for_images()
         self._wait_for_services()
+        self._reset_detector()
         self._takeoff()
         self._wait_airborne()
         self._start_controller()
@@ -246,6 +248,35 @@ class Race:
             if not ready:
                 raise RuntimeError(f"service {service} not available within "
                                    f"{self.args.startup_timeout} s")
+
+    def _reset_detector(self) -> None:
+        """Start the detector's history at a frame the bag holds, before takeoff.
+
+        The detector answers frames from its start, and the recorder hears it only once DDS
+        discovery has matched them (seconds later on a loaded machine): tracks built on frames
+        the bag never heard would make a replay differ. After the reset the detector's history
+        starts after the frame its answer names, and the note says which.
+        """
+        m = self.monitor
+        if self.tap is not None:
+            heard = m.until(lambda: (self.tap.last_detected_stamp_ns is not None
+                                     and m.images > 0) or self.dead(),
+                            max(1.0, self.startup_deadline - time.monotonic()))
+            self.check_alive()
+            if not heard:
+                m.say("the recorder has not heard the detector: a replay may differ until the "
+                      "first frame without a gate")
+        ok, msg = m.call_trigger(DETECTOR_RESET, timeout_s=5.0, give_up=self.dead)
+        self.check_alive()
+        if not ok:
+            m.say(f"detector reset: {msg}")
+            return
+        if self.tap is not None:
+            try:
+                after = json.loads(msg)["after_stamp_ns"]
+            except (ValueError, KeyError, TypeError):
+                after = "latest"
+            self.tap.note_service("gate_detector", DETECTOR_RESET, after_stamp_ns=after)
 
     def _takeoff(self) -> None:
         ok, msg = self.monitor.call_trigger("takeoff", timeout_s=30.0, give_up=self.dead)

@@ -7,7 +7,9 @@ detector to answer each frame before the next, so no frame is dropped and two re
 bag see the same thing; a frame the race's detector never got (its answer, `gates`, is
 missing from the bag) is left out, so the detector sees what it saw then. What the runner
 told the nodes during the race (the detector's next gate, the controller's start, strategy
-switches) is told again after the same frame.
+switches) is told again after the same frame. Gate poses are compared from the detector's
+reset before takeoff on (`gate_pose.compared_after_stamp_ns`; those before it apart, under
+`before_reset`): from there the race's detector saw only frames the bag holds.
 
 Writes DIR/bag (the new race: the replayed gate poses, commands, phases), DIR/report.json (the
 race's as recorded, the replay's own perception and latency figures, and under `replay` how its
@@ -29,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from .cli import _kv, check_overrides, ConfigError, EXIT_CONFIG
+from .graph import DETECTOR_RESET
 
 #: wall seconds to wait for the detector's answer to one frame before going on without it
 FRAME_ANSWER_TIMEOUT_S = 2.0
@@ -143,15 +146,40 @@ def read_race(path: Path, images: str = "auto") -> RecordedRace:
     return race
 
 
-def compare_gate_poses(recorded: dict[int, tuple], replayed: dict[int, tuple]) -> dict[str, Any]:
-    """How the replay's gate poses agree with the race's, frame by frame (by image stamp)."""
-    common = sorted(set(recorded) & set(replayed))
-    diffs = [float(np.linalg.norm(np.subtract(recorded[s], replayed[s]))) * 1e3 for s in common]
-    return {"recorded": len(recorded), "replayed": len(replayed), "matched": len(common),
-            "only_recorded": len(set(recorded) - set(replayed)),
-            "only_replayed": len(set(replayed) - set(recorded)),
-            "diff_mm_p50": round(float(np.median(diffs)), 4) if diffs else None,
-            "diff_mm_max": round(float(np.max(diffs)), 4) if diffs else None}
+def reset_stamp_ns(notes: list[dict]) -> int | None:
+    """Return the frame after which the race's detector was reset (None: no reset recorded).
+
+    From there on the detector's history is frames the bag holds, so a replay reproduces it.
+    """
+    for note in notes:
+        if note.get("service") == DETECTOR_RESET:
+            return int(note.get("after_stamp_ns") or 0)
+    return None
+
+
+def compare_gate_poses(recorded: dict[int, tuple], replayed: dict[int, tuple],
+                       after_ns: int | None = None) -> dict[str, Any]:
+    """How the replay's gate poses agree with the race's, frame by frame (by image stamp).
+
+    Frames up to `after_ns` (the detector's reset) are counted apart, under `before_reset`:
+    the race's detector may have answered frames there that the bag never heard, and its
+    tracks from them make poses differ by a fraction of a millimetre.
+    """
+    def counts(rec: dict, rep: dict) -> dict[str, Any]:
+        common = sorted(set(rec) & set(rep))
+        diffs = [float(np.linalg.norm(np.subtract(rec[s], rep[s]))) * 1e3 for s in common]
+        return {"recorded": len(rec), "replayed": len(rep), "matched": len(common),
+                "only_recorded": len(set(rec) - set(rep)),
+                "only_replayed": len(set(rep) - set(rec)),
+                "diff_mm_p50": round(float(np.median(diffs)), 4) if diffs else None,
+                "diff_mm_max": round(float(np.max(diffs)), 4) if diffs else None}
+    if after_ns is None:
+        return {**counts(recorded, replayed), "compared_after_stamp_ns": None}
+    def split(poses: dict, later: bool) -> dict:
+        return {s: p for s, p in poses.items() if (s > after_ns) == later}
+    return {**counts(split(recorded, True), split(replayed, True)),
+            "compared_after_stamp_ns": after_ns,
+            "before_reset": counts(split(recorded, False), split(replayed, False))}
 
 
 # --- the replay (rclpy) --------------------------------------------------------------------------
@@ -167,6 +195,7 @@ class Replay:
         self.frames = 0
         self.frames_unanswered = 0
         self.frames_not_seen_live = 0
+        self._in_bag: set[int] = set()
 
     def _graph_args(self, track_path: Path):
         """Return the race's command line as the graph needs it, with this replay's overrides."""
@@ -267,6 +296,7 @@ class Replay:
                 stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
                 if stamp <= last_stamp:
                     continue
+                self._in_bag.add(stamp)
                 if self.race.answered and stamp not in self.race.answered:
                     self.frames_not_seen_live += 1
                     continue
@@ -303,12 +333,27 @@ class Replay:
         if "service" in note:
             ok, why = m.call_trigger(note["service"], timeout_s=10.0)
             m.say(f"{note['node']}: {note['service']} {'ok' if ok else 'failed: ' + why}")
-            self.tap.note_service(note["node"], note["service"])
+            after: int | None | str = "latest"
+            if ok and note["service"] == DETECTOR_RESET:
+                try:
+                    after = json.loads(why)["after_stamp_ns"]
+                except (ValueError, KeyError, TypeError):
+                    pass
+            self.tap.note_service(note["node"], note["service"], after_stamp_ns=after)
             return
         ok, why = m.set_parameter(note["node"], note["name"], note["value"], timeout_s=5.0)
         if not ok:
             m.say(f"{note['node']}: {note['name']}={note['value']!r} failed: {why}")
         self.tap.note_parameter(note["node"], note["name"], note["value"])
+
+    def _answered_not_in_bag(self) -> int:
+        """Frames the race's detector answered after its reset whose image the bag lacks.
+
+        The recorder lost them (a stall behind a best-effort camera): from each such frame
+        until the next search of the whole frame a replay may differ.
+        """
+        after = reset_stamp_ns(self.race.notes) or 0
+        return len({s for s in self.race.answered if s > after} - self._in_bag)
 
     def _write_outputs(self, recorder, error: str | None) -> dict:
         from rosbags.highlevel import AnyReader
@@ -337,7 +382,9 @@ class Replay:
         report["replay"] = {"bag": str(self.race.path), "images": self.race.image_topic,
                             "frames": self.frames, "frames_unanswered": self.frames_unanswered,
                             "frames_not_seen_live": self.frames_not_seen_live,
-                            "gate_pose": compare_gate_poses(self.race.gate_poses, replayed)}
+                            "frames_answered_not_in_bag": self._answered_not_in_bag(),
+                            "gate_pose": compare_gate_poses(self.race.gate_poses, replayed,
+                                                            reset_stamp_ns(self.race.notes))}
         write_report(report, self.out / "report.json")
         write_events(record.events, self.out / "events.jsonl")
         write_events([{"t": round(t, 4), "phase": ph} for t, ph in phases],

@@ -145,9 +145,17 @@ class Tap:
         """Record a parameter the runner set on a node, after the latest detected frame."""
         self.note({"node": node_name, "name": name, "value": value})
 
-    def note_service(self, node_name: str, service: str) -> None:
-        """Record a Trigger service the runner called (e.g. the controller's start)."""
-        self.note({"node": node_name, "service": service})
+    def note_service(self, node_name: str, service: str,
+                     after_stamp_ns: int | None | str = "latest") -> None:
+        """Record a Trigger service the runner called (e.g. the controller's start).
+
+        after_stamp_ns: the frame the node itself says it acted after (the detector's reset
+        names it), else the latest the tap heard answered.
+        """
+        record: dict[str, Any] = {"node": node_name, "service": service}
+        if after_stamp_ns != "latest":
+            record["after_stamp_ns"] = after_stamp_ns
+        self.note(record)
 
     def note(self, record: dict) -> None:
         """Record on runner/parameters (JSON) what the runner told a node, and when.
@@ -159,7 +167,7 @@ class Tap:
 
         from rclpy.serialization import serialize_message
         from std_msgs.msg import String
-        text = json.dumps({**record, "after_stamp_ns": self.last_detected_stamp_ns})
+        text = json.dumps({"after_stamp_ns": self.last_detected_stamp_ns, **record})
         self._emit(self.full(RUNNER_PARAMETERS_TOPIC), "std_msgs/msg/String",
                    serialize_message(String(data=text)))
 
