@@ -72,5 +72,9 @@
     frame_match_m: 0.3
     # frames a gate's last pose is kept to match openings to it [read-only]
     frame_keep_frames: 15
+    # close range, one side of the opening in view: frames in a row its pose may come from that
+    # side with depth, height and rotation carried on at constant velocity (source predicted;
+    # 0: off) [read-only]
+    frame_continue_frames: 8
     # log the detect_ms median this often [read-only]
     stats_period_s: 10.0

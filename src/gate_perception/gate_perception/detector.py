@@ -177,6 +177,9 @@ class DetectorConfig:
     #: an opening continues a gate whose last pose (this recent) is within frame_match_m
     frame_keep_frames: int = 15
     frame_match_m: float = 0.3
+    #: close range with one side of the opening in view: frames in a row its pose may come from
+    #: that side with the depth and height predicted (source "predicted"); 0 = off
+    frame_continue_frames: int = 8
 
     def validate(self) -> None:
         if (
@@ -253,6 +256,10 @@ class DetectorConfig:
             raise ConfigError(f"frame_depth_m must be in [0, 1) m, got {self.frame_depth_m}")
         if self.frame_keep_frames < 0 or not self.frame_match_m > 0:
             raise ConfigError("frame_keep_frames must be >= 0 and frame_match_m > 0")
+        if not 0 <= self.frame_continue_frames <= 100:
+            raise ConfigError(
+                f"frame_continue_frames must be in [0, 100], got {self.frame_continue_frames}"
+            )
         probe = cv_compat.detector_parameters()
         for name in self.aruco_parameters:
             if not hasattr(probe, name):
@@ -271,6 +278,12 @@ class DetectorConfig:
         return geo
 
 
+#: the one-side fit's priors (frame_cue.track_opening): the rotation, the depth (along the
+#: gate's normal) held at the prediction; across (right, up) free to follow the side
+ONE_SIDE_PRIOR_ROTATION_RAD = 0.003
+ONE_SIDE_PRIOR_TRANSLATION_M = (0.05, 0.05, 0.003)
+
+
 @dataclass(frozen=True)
 class GateDetection:
     marker_id: int
@@ -279,8 +292,11 @@ class GateDetection:
     rotation: np.ndarray  # (3, 3) gate frame -> optical frame
     marker_position_m: np.ndarray  # (3,) marker centre, optical frame
     reprojection_error_px: float
-    #: "marker", "frame" (the opening alone; corners_px are the opening's inner corners) or
-    #: "fused" (the opening around a marker: its pose, the marker's id and corners)
+    #: "marker", "frame" (the opening alone; corners_px are the opening's inner corners),
+    #: "fused" (the opening around a marker: its pose, the marker's id and corners) or
+    #: "predicted" (close range, one side of the opening in view: where the gate is across that
+    #: side is measured, its depth, height and rotation carried on from the last poses at
+    #: constant velocity; for at most frame_continue_frames frames in a row)
     source: str = "marker"
 
     @property
@@ -473,6 +489,10 @@ class GateDetector:
         #: gate id -> (its last centre in the optical frame, frame number, rotation): the frame
         #: cue's ids, and where the close-range fit starts
         self._last_seen: dict[int, tuple[np.ndarray, int, np.ndarray]] = {}
+        #: gate id -> (the centre before the last, its frame number): the velocity of the
+        #: one-side continuation
+        self._before_last: dict[int, tuple[np.ndarray, int]] = {}
+        self._continued = 0  # "predicted" poses in a row
 
     # --- configuration ---------------------------------------------------------------------
     def set_intrinsics(self, camera_matrix: np.ndarray, distortion: np.ndarray) -> None:
@@ -528,6 +548,8 @@ class GateDetector:
         self._tracks = []
         self._frames_since_full = 0
         self._last_seen = {}
+        self._before_last = {}
+        self._continued = 0
         self._nearer_unseen = False
 
     # --- detection -------------------------------------------------------------------------
@@ -574,7 +596,12 @@ class GateDetector:
             chosen = select_gate(gates, cfg.selection, cfg.expected_id, cfg.lookahead_id)
             frame_ran = True
         for g in gates:
+            if g.marker_id in self._last_seen:
+                last = self._last_seen[g.marker_id]
+                self._before_last[g.marker_id] = (last[0], last[1])
             self._last_seen[g.marker_id] = (g.position_m, self._frame_no, g.rotation)
+        if not any(g.source == "predicted" for g in gates):
+            self._continued = 0
         return DetectionResult(
             gates=tuple(gates),
             chosen=chosen,
@@ -699,18 +726,53 @@ class GateDetector:
             cfg.frame_depth_m, rotation, back,
             self.camera_matrix, self.distortion, shape,
         )
+        source = "frame"
+        if fit is None:
+            fit = self._one_side(shape, mask, wanted, frame)
+            source = "predicted"
         if fit is None:
             return None
         r, t, rms, _ = fit
         if rms > 3.0:
             return None  # the sides did not fit: better no pose than a wrong one
+        if source == "predicted":
+            self._continued += 1
         centre = t + r @ np.array([0.0, 0.0, cfg.frame_depth_m])
         h = frame.opening_m / 2.0
         inner = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
         corners, _ = cv2.projectPoints(
             inner, cv2.Rodrigues(r)[0], t, self.camera_matrix, self.distortion
         )
-        return GateDetection(wanted, corners.reshape(4, 2), centre, r, centre, rms, "frame")
+        return GateDetection(wanted, corners.reshape(4, 2), centre, r, centre, rms, source)
+
+    def _one_side(
+        self, shape: tuple[int, int], mask: np.ndarray, wanted: int, frame: FrameGeometry
+    ) -> tuple[np.ndarray, np.ndarray, float, int] | None:
+        """Return the close-range fit to the one side of the opening in view, or None.
+
+        Closer than ~0.45 m (5 cm off the centre line) only one bar's inner edge is in view: it
+        says where the gate is across it, not how far or at which height. Those, and the
+        rotation, are predicted at constant velocity from the last two poses (a frame or two
+        apart) and held; at most `frame_continue_frames` frames in a row, so a continuation
+        gone wrong (the drone turning, a gate beyond taken for this one) ends soon.
+        """
+        cfg = self.config
+        if self._continued >= cfg.frame_continue_frames or wanted not in self._before_last:
+            return None
+        position, n_last, rotation = self._last_seen[wanted]
+        before, n_before = self._before_last[wanted]
+        if not 0 < n_last - n_before <= 2:
+            return None  # no recent velocity to carry on with
+        predicted = position + (position - before) / (n_last - n_before)
+        if predicted[2] < 0.1:
+            return None  # at the gate (or past it): nothing left to continue
+        back = predicted - rotation @ np.array([0.0, 0.0, cfg.frame_depth_m])
+        return track_opening(
+            mask, cfg.frame, frame.opening_m / 2.0, frame.outer_size_m / 2.0,
+            cfg.frame_depth_m, rotation, back, self.camera_matrix, self.distortion, shape,
+            prior_rotation_rad=ONE_SIDE_PRIOR_ROTATION_RAD,
+            prior_translation_m=ONE_SIDE_PRIOR_TRANSLATION_M, min_sides=1,
+        )
 
     def _frame_ids(self) -> list[int]:
         """Return the gate ids whose frames are looked for (-1: the default frame)."""

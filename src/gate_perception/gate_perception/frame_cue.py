@@ -325,6 +325,9 @@ def track_opening(
     camera_matrix: np.ndarray,
     distortion: np.ndarray,
     shape: tuple[int, int],
+    prior_rotation_rad: float = PRIOR_ROTATION_RAD,
+    prior_translation_m: tuple[float, float, float] = (PRIOR_TRANSLATION_M,) * 3,
+    min_sides: int = 2,
 ) -> tuple[np.ndarray, np.ndarray, float, int] | None:
     """Fit the opening's pose to its sides in view, from the last pose; or return None.
 
@@ -333,13 +336,21 @@ def track_opening(
     hold the pose where they can, and the last pose, as a weak prior (PRIOR_*), holds what they
     cannot (the height when no top or bottom side is in view). `rotation`, `translation`: the
     last pose of the opening's back plane (gate frame -> optical). Returns (R, t, rms px, sides
-    used), needing at least two sides.
+    used), needing at least `min_sides` sides.
+
+    `prior_rotation_rad`, `prior_translation_m` (per gate axis: right, up, out of the approach
+    face): how far the pose may move from (`rotation`, `translation`). One side alone (a
+    vertical one: 0.35-0.45 m out) says only where the gate is across it: then the caller
+    holds the rotation and the other axes at a prediction with small priors.
     """
     model = _model_sides(half_m, outer_half_m, depth_m)
     n_sides = len(model)
 
+    def rot(xv: np.ndarray) -> np.ndarray:
+        return rotation @ cv2.Rodrigues(xv[:3])[0]
+
     def project(xv: np.ndarray) -> np.ndarray:
-        cam = model @ cv2.Rodrigues(xv[:3])[0].T + xv[3:]
+        cam = model @ rot(xv).T + xv[3:]
         return cam[..., :2] / np.maximum(cam[..., 2:3], 1e-6)
 
     pts, normals = _side_points(mask, cfg.scale, shape)
@@ -347,14 +358,16 @@ def track_opening(
         return None
     f = float(camera_matrix[0, 0])
     und = cv2.undistortPoints(pts.reshape(-1, 1, 2), camera_matrix, distortion).reshape(-1, 2)
-    rvec0 = cv2.Rodrigues(rotation)[0].reshape(3)
-    x = np.concatenate([rvec0, translation])
+    # the rotation as a turn from the last one (the gate's is ~180 deg about x in the optical
+    # frame, where a rotation vector wraps around: a tight prior there would not converge)
+    x = np.concatenate([np.zeros(3), translation])
     r_prior, t_prior = rotation, translation
+    sigma_t = np.asarray(prior_translation_m, dtype=np.float64)
     # the paint lies outside the opening: a side's points have their "no paint" normal
     # pointing into the opening (`agree` below)
 
     def assign(xv: np.ndarray, tol_px: float) -> list[np.ndarray]:
-        r = cv2.Rodrigues(xv[:3])[0]
+        r = rot(xv)
         ends = project(xv)
         centre = _project_sides(r, xv[3:], 0.0)[0, 0]
         groups = []
@@ -382,7 +395,6 @@ def track_opening(
         return groups
 
     def residuals(xv: np.ndarray, groups: list[np.ndarray]) -> np.ndarray:
-        r = cv2.Rodrigues(xv[:3])[0]
         ends = project(xv)
         res = []
         for k in range(n_sides):
@@ -393,9 +405,8 @@ def track_opening(
             d = b - a
             n = np.array([d[1], -d[0]]) / max(float(np.linalg.norm(d)), 1e-12)
             res.append(((q - a) @ n) * f / math.sqrt(len(q)) * 4.0)  # each side weighs alike
-        dr = cv2.Rodrigues(r_prior.T @ r)[0].reshape(3) / PRIOR_ROTATION_RAD
-        res.append(dr)
-        res.append((xv[3:] - t_prior) / PRIOR_TRANSLATION_M)
+        res.append(xv[:3] / prior_rotation_rad)
+        res.append((r_prior.T @ (xv[3:] - t_prior)) / sigma_t)  # along the gate's axes
         return np.concatenate(res)
 
     groups: list[np.ndarray] = []
@@ -416,9 +427,9 @@ def track_opening(
             if float(np.abs(step).max()) < 1e-6:
                 break
     used = sum(1 for g in groups if len(g) >= 10)
-    if used < 2 or not x[5] > 0:
+    if used < max(1, min_sides) or not x[5] > 0:
         return None
-    r = cv2.Rodrigues(x[:3])[0]
+    r = rot(x)
     ends = project(x)
     errs = []
     for k in range(n_sides):

@@ -142,6 +142,7 @@ class GateDetectorNode(Node):
             frame_depth_m=v["frame_depth_m"],
             frame_match_m=v["frame_match_m"],
             frame_keep_frames=v["frame_keep_frames"],
+            frame_continue_frames=v["frame_continue_frames"],
             selection=v["selection"],
             expected_id=v["expected_id"],
             lookahead_id=v["lookahead_id"],

@@ -76,5 +76,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
         "half per metre of distance)", range=(0.01, 5.0)),
     _ro("frame_keep_frames", 15, "frames a gate's last pose is kept to match openings to it",
         range=(0, 1000)),
+    _ro("frame_continue_frames", 8, "close range, one side of the opening in view: frames in "
+        "a row its pose may come from that side with depth, height and rotation carried on at "
+        "constant velocity (source predicted; 0: off)", range=(0, 100)),
     _ro("stats_period_s", 10.0, "log the detect_ms median this often", range=(0.1, 3600.0)),
 )
