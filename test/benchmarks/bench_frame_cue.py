@@ -3,9 +3,10 @@
 An approach to gate 0 of three_gates_markerless.yaml (and of three_gates.yaml, with markers)
 along its normal from 2.6 m to 0.3 m, 2 cm a frame (~0.6 m/s at 30 fps), 5 cm off its centre
 line, rendered in both lighting presets. Per 0.1-0.5 m distance bin: the median and worst
-position error (mm) and yaw error (deg) against the truth, and the closest distance with a
-pose. The cost: detect() on the same frames with the frame cue on and off, in the same run,
-as CPU time of this process (time.process_time: a loaded machine stretches wall time, not it).
+position error (mm) and yaw error (deg) against the truth, the median CPU time of detect()
+(ms, frame cue on), and the closest distance with a pose. The cost: detect() on the same
+frames with the frame cue on and off, in the same run, as CPU time of this process
+(time.process_time: a loaded machine stretches wall time, not it).
 
     nice -n 19 .venv/bin/python test/benchmarks/bench_frame_cue.py
 """
@@ -94,6 +95,7 @@ def run(track_name: str, lighting: str) -> dict:
             None if g is None else yaw_error_deg(g.rotation, r),
             None if g is None else g.source,
             None if res_off is None else res_off.chosen is not None,
+            ms_on[-1],
         ))
     return {"rows": rows, "ms_on": ms_on, "ms_off": ms_off}
 
@@ -102,8 +104,8 @@ def report(track_name: str, lighting: str, out: dict) -> None:
     """Print the table of one run."""
     rows = out["rows"]
     print(f"\n{track_name} {lighting}: distance bin | poses | pos err mm median/max | "
-          "|yaw err| deg median/max | sources" + (" | marker-only poses" if out["ms_off"]
-                                                    else ""))
+          "|yaw err| deg median/max | sources | CPU ms median"
+          + (" | marker-only poses" if out["ms_off"] else ""))
     for lo, hi in BINS:
         b = [row for row in rows if lo <= row[0] < hi]
         got = [row for row in b if row[1] is not None]
@@ -115,7 +117,8 @@ def report(track_name: str, lighting: str, out: dict) -> None:
         line = (f"  {lo:.1f}-{hi:.1f} m | {len(got)}/{len(b)} | "
                 + (f"{statistics.median(pe):.0f}/{max(pe):.0f} | "
                    f"{statistics.median(ye):.1f}/{max(ye):.1f} | {','.join(srcs)}"
-                   if got else "- | - | -"))
+                   if got else "- | - | -")
+                + f" | {statistics.median(row[5] for row in b):.1f}")
         if out["ms_off"]:
             line += f" | {sum(1 for row in b if row[4])}/{len(b)}"
         print(line)
