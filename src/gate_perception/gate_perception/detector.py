@@ -282,6 +282,9 @@ class DetectorConfig:
 #: gate's normal) held at the prediction; across (right, up) free to follow the side
 ONE_SIDE_PRIOR_ROTATION_RAD = 0.003
 ONE_SIDE_PRIOR_TRANSLATION_M = (0.05, 0.05, 0.003)
+#: the most the gate may move in the camera between two frames for the velocity to be believed
+#: (3 m/s at 30 fps)
+ONE_SIDE_MAX_STEP_M = 0.1
 
 
 @dataclass(frozen=True)
@@ -763,7 +766,10 @@ class GateDetector:
         before, n_before = self._before_last[wanted]
         if not 0 < n_last - n_before <= 2:
             return None  # no recent velocity to carry on with
-        predicted = position + (position - before) / (n_last - n_before)
+        step = (position - before) / (n_last - n_before)
+        if float(np.linalg.norm(step)) > ONE_SIDE_MAX_STEP_M:
+            return None  # faster than a Tello flies: the last poses disagree, not the drone
+        predicted = position + step
         if predicted[2] < 0.1:
             return None  # at the gate (or past it): nothing left to continue
         back = predicted - rotation @ np.array([0.0, 0.0, cfg.frame_depth_m])
