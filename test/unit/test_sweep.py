@@ -225,7 +225,8 @@ def test_detector_settings_reach_the_spec_and_bad_ones_are_exit_2(tmp_path, caps
     )
     assert plain.key() == "00e5394fc0e72d46" and cue.key() != plain.key()
     assert cue.as_dict()["detector_set"] == {"frame_cue": False}
-    for setting, named in (("no_such=1", "no_such"), ("frame_cue=3", "frame_cue")):
+    for setting, named in (("no_such=1", "no_such"), ("frame_cue=3", "frame_cue"),
+                           ("rescan_period=0", "rescan_period")):
         assert (
             sweep_main(["sweep", "--detector-set", setting, "--out", str(tmp_path), "--quiet"])
             == 2

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from collections import deque
 import json
-from pathlib import Path
 import statistics
 import sys
 import time
@@ -41,11 +40,10 @@ from tello_common.ros_msgs import bgr_image_msg, CAMERA_FRAME
 from tello_common.ros_params import NodeParameters
 from tello_common.spin import spin_node
 from tello_common.throttle import Throttle
-from tello_common.track import parse_colour, TrackError
 
 from .camera_model import Intrinsics, intrinsics_from_calibration, IntrinsicsError
-from .detector import DetectionResult, DetectorConfig, GateDetection, GateDetector, GateGeometry
-from .frame_cue import FrameCueConfig, FrameGeometry
+from .config import config_from_values
+from .detector import DetectionResult, DetectorConfig, GateDetection, GateDetector
 from .guard import CAMERA_FILE, GuardedDetector, SkippedFrameError
 from .image import image_from_fields, ImageError
 from .parameters import PARAMETERS
@@ -118,47 +116,7 @@ class GateDetectorNode(Node):
             if v["track"] not in self._track_cache:
                 self._track_cache[v["track"]] = cues_from_track(v["track"])
             cues = self._track_cache[v["track"]]
-        by_id = cues.geometry_by_id
-        offset = v["marker_offset_m"]
-        try:
-            colour = parse_colour(v["frame_colour"], Path("parameter"), "frame_colour")
-        except TrackError as exc:
-            raise ConfigError(str(exc)) from exc
-        cfg = DetectorConfig(
-            dictionary=cues.dictionary,
-            geometry=GateGeometry(v["marker_size_m"], (offset[0], offset[1])),
-            geometry_by_id=by_id,
-            only_known_ids=bool(by_id) or not cues.markers,
-            markers=cues.markers,
-            frame_cue=v["frame_cue"] or not cues.markers,  # a markerless track: the only cue
-            frame_cue_near_m=v["frame_cue_near_m"],
-            frame_geometry=FrameGeometry(colour_bgr=(colour[2], colour[1], colour[0])),
-            frame_geometry_by_id=cues.frames_by_id,
-            frame=FrameCueConfig(
-                hue_tolerance_deg=v["frame_hue_tolerance_deg"],
-                min_saturation=v["frame_min_saturation"],
-                min_value=v["frame_min_value"],
-            ),
-            frame_depth_m=v["frame_depth_m"],
-            frame_match_m=v["frame_match_m"],
-            frame_keep_frames=v["frame_keep_frames"],
-            selection=v["selection"],
-            expected_id=v["expected_id"],
-            lookahead_id=v["lookahead_id"],
-            tracking=v["tracking"],
-            search_scale=v["search_scale"],
-            search_subsample=v["search_subsample"],
-            search_min_side_px=v["search_min_side_px"],
-            rescan_period=v["rescan_period"],
-            roi_margin=v["roi_margin"],
-            roi_search_px=v["roi_search_px"],
-            thresh_win_min=v["thresh_win"],
-            thresh_win_max=v["thresh_win"],
-            edge_refine=v["edge_refine"],
-            upright_prior=v["upright_prior"],
-        )
-        cfg.validate()
-        return cfg
+        return config_from_values(v, cues)
 
     def _on_change(self, config: DetectorConfig, _changed: set[str]) -> None:
         """Only selection, expected_id and lookahead_id can change (the rest is read-only)."""

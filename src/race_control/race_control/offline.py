@@ -10,7 +10,7 @@ processes in between.
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import json
 import math
 import sys
@@ -102,7 +102,8 @@ def fly_offline(
     realism_set: Mapping[str, Any] | None = None,
     detector_params: Mapping[str, Any] | None = None,
 ) -> OfflineResult:
-    from gate_perception.detector import DetectorConfig, GateDetector
+    from gate_perception.config import checked_values, config_from_values
+    from gate_perception.detector import GateDetector
     from gate_perception.track_geometry import cues_from_track
     from tello_common.calibration import load_calibration
     from tello_common.frames import quaternion_to_matrix
@@ -137,20 +138,15 @@ def fly_offline(
     from .course import expected_ids, GateOrder, search_directions
 
     ids = expected_ids(track) if gate_order else None
-    detector = GateDetector(
-        DetectorConfig(
-            dictionary=cues.dictionary,
-            geometry_by_id=cues.geometry_by_id,
-            only_known_ids=True,
-            markers=cues.markers,
-            frame_geometry_by_id=cues.frames_by_id,
-            **{"frame_cue": not cues.markers, **dict(detector_params or {})},
-            selection="expected_id" if ids else "nearest",
-            expected_id=ids[0] if ids else -1,
-        ),
-        calib.camera_matrix,
-        calib.distortion,
-    )
+    # the node's parameter file and the runner's selection, as the graph starts gate_detector;
+    # then --detector-set (DetectorConfig fields, some not node parameters)
+    detector_values = checked_values({
+        **parameters_from_yaml(params_dir() / "gate_detector.yaml"),
+        **({"selection": "expected_id", "expected_id": ids[0]} if ids else {}),
+    })
+    config = replace(config_from_values(detector_values, cues), **dict(detector_params or {}))
+    config.validate()
+    detector = GateDetector(config, calib.camera_matrix, calib.distortion)
     s = make_strategy(strategy, values, gates_total=len(track.gates))
     s.search_directions = tuple(search_directions(track))
     s.set_course(Course.from_track(track))

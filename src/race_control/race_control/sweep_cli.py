@@ -253,6 +253,14 @@ def _check_detector(settings: dict[str, Any]) -> str | None:
         default = getattr(DetectorConfig, key, None)
         if isinstance(default, bool) and not isinstance(value, bool):
             return f"detector setting {key} must be true or false, got {value!r}"
+    # the detector's own check (ranges, combinations) before any race starts
+    from dataclasses import replace
+
+    from gate_perception.detector import ConfigError
+    try:
+        replace(DetectorConfig(), **settings).validate()
+    except (ConfigError, TypeError, ValueError) as exc:
+        return f"detector settings: {exc}"
     return None
 
 
