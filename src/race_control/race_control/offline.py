@@ -19,6 +19,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .cli import _kv
 from .estimate_error import median_error_m
 
 #: sim seconds the referee gets to see the last pass once the strategy is done (as race.py)
@@ -224,24 +225,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--timeout", type=float, default=90.0)
     p.add_argument("--realism", default="real")
-    p.add_argument("--param", action="append", default=[], help="k=v (YAML value)")
-    p.add_argument(
-        "--realism-set", action="append", default=[], help="realism field=v (YAML value)"
-    )
+    p.add_argument("--param", action="append", type=_kv, default=[],
+                   help="controller parameter k=v (YAML value)")
+    p.add_argument("--realism-set", action="append", type=_kv, default=[],
+                   help="realism field=v (YAML value)")
+    p.add_argument("--detector-set", action="append", type=_kv, default=[],
+                   help="DetectorConfig field=v (YAML value), as tello-race sweep's")
     a = p.parse_args(argv)
-    import yaml
-
-    params = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.param)}
-    realism_set = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.realism_set)}
     r = fly_offline(
         a.track,
         a.strategy,
-        params,
+        dict(a.param),
         lighting=a.lighting,
         seed=a.seed,
         timeout_s=a.timeout,
         realism=a.realism,
-        realism_set=realism_set,
+        realism_set=dict(a.realism_set),
+        detector_params=dict(a.detector_set),
     )
     err = r.estimate_error_m
     print(

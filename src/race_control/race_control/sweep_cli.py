@@ -17,6 +17,7 @@ from typing import Any, Sequence
 
 import yaml
 
+from .cli import _kv
 from .overrides import check_override
 from .strategies import config_from_parameters, STRATEGIES
 from .sweep import format_table, Matrix, run_in_pool, run_on_ray, run_sweep, write_summary
@@ -52,13 +53,6 @@ def _axis(text: str) -> tuple[str, list[Any]]:
         raise argparse.ArgumentTypeError(f"expected KEY=V1[,V2...], got {text!r}")
     key, values = text.split("=", 1)
     return key.strip(), [yaml.safe_load(v) for v in values.split(",")]
-
-
-def _setting(text: str) -> tuple[str, Any]:
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"expected FIELD=VALUE, got {text!r}")
-    key, value = text.split("=", 1)
-    return key.strip(), yaml.safe_load(value)
 
 
 def _range(text: str) -> tuple[str, tuple[float, float]]:
@@ -118,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--realism-set",
         dest="realism_set",
         action="append",
-        type=_setting,
+        type=_kv,
         default=[],
         metavar="FIELD=V",
         help="a realism field on top of the preset for every race, e.g. "
@@ -128,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--detector-set",
         dest="detector_set",
         action="append",
-        type=_setting,
+        type=_kv,
         default=[],
         metavar="FIELD=V",
         help="a detector setting for every race, e.g. frame_cue=true (repeatable)",
