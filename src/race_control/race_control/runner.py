@@ -5,6 +5,7 @@
                      [--realtime-factor F] [--no-video] ...
     tello-race tello [--strategy ...] [--drone-ip IP] [--out DIR] ...
     tello-race replay BAG [--out DIR] [--detector-param K=V] [--controller-param K=V] ...
+    tello-race calibrate --images DIR_OR_GLOB [--board 9x6] [--square-m 0.025] --out FILE
 
 Unless --no-record, the race is also a rosbag2 in MCAP storage, DIR/bag/ (recorder, tap);
 --foxglove serves it live to the Foxglove app (live); `replay` feeds a bag's frames to the
@@ -80,6 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] == "replay":      # a recorded race's frames through the nodes again
         from .replay import main as replay_main
         return replay_main(argv[1:])
+    if argv and argv[0] == "calibrate":      # chessboard images -> a camera calibration file
+        from .calibrate_cli import main as calibrate_main
+        return calibrate_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)       # bad arguments: argparse exits with code 2
     return run(args)
