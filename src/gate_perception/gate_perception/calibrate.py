@@ -165,7 +165,7 @@ def calibrate(
 
 
 def image_paths(spec: str) -> list[Path]:
-    """The image files a DIR or a glob names, sorted; CalibrateError if there are none."""
+    """List the image files a DIR or a glob names, sorted; CalibrateError if there are none."""
     path = Path(spec)
     if path.is_dir():
         files = [p for p in sorted(path.iterdir()) if p.suffix.lower() in IMAGE_SUFFIXES]
@@ -192,7 +192,7 @@ def _matrix(rows: int, cols: int, data: np.ndarray) -> dict:
 
 
 def calibration_yaml(calib: CameraCalibration, comment: str = "") -> str:
-    """The calibration as camera_calibration YAML (what load_calibration reads)."""
+    """Return the calibration as camera_calibration YAML (what load_calibration reads)."""
     k = np.asarray(calib.camera_matrix, float)
     doc = {
         "image_width": int(calib.width),

@@ -128,7 +128,7 @@ def with_noise(image: np.ndarray, sigma: float, rng: np.random.Generator) -> np.
 def board_corners_px(
     calib: CameraCalibration, rotation: np.ndarray, translation: np.ndarray, look: BoardLook
 ) -> np.ndarray:
-    """The paper's four outer corners projected through `calib` ((4, 2) px)."""
+    """Project the paper's four outer corners through `calib` ((4, 2) px)."""
     m = look.margin_squares + 1.0
     x0, y0 = -m * look.square_m, -m * look.square_m
     x1, y1 = (look.cols - 1 + m) * look.square_m, (look.rows - 1 + m) * look.square_m
