@@ -41,9 +41,12 @@ finds in it. Part 2 under `real`: each pose is a short static burst (BURST_FRAME
 hovering drone, each with its own sensor noise) through H.264 without loss or drops, the last
 decoded frame detected (a P-frame, as most frames of a real stream); an extra column renders the
 same poses with the nominal camera, to separate the calibration mismatch from the codec.
+With --calibrate, part 2 also runs both detectors with the calibration `tello-race calibrate`
+finds from CALIBRATION_VIEWS chessboard views of the render camera through the same channel
+(tello_sim.chessboard), as a user calibrates a real drone: the truth never reaches a detector.
 
     nice -n 19 .venv/bin/python test/benchmarks/bench_perception.py [--quick]
-        [--realism real|ideal] [--seed N] [--skip sequence|accuracy|photos ...]
+        [--realism real|ideal] [--seed N] [--skip sequence|accuracy|photos ...] [--calibrate]
 writes out/bench/perception.json (perception_quick.json for --quick, _ideal under ideal, and
 the parts run appended when some are skipped). Each part prints its table when it is done.
 """
@@ -502,6 +505,9 @@ ACCURACY_VARIANTS = {
 }
 #: under real: ours on the same poses rendered with the nominal camera (the codec alone)
 NOMINAL_CAMERA = "nominal camera (no calibration mismatch)"
+#: --calibrate: both detectors given the calibration tello-race calibrate finds in the sim
+CALIBRATED = {"ours": "ours, calibrated", "baseline": "baseline, calibrated"}
+CALIBRATION_VIEWS = 20  # chessboard views through the video channel, as the README tells users
 
 
 def pose_errors(gate, result, pos, yaw, camera_pitch: float) -> np.ndarray | None:
@@ -515,11 +521,14 @@ def pose_errors(gate, result, pos, yaw, camera_pitch: float) -> np.ndarray | Non
     return np.r_[np.abs(g.position_m - p_true) * 1e3, np.degrees(np.abs([rv[2], rv[0], rv[1]]))]
 
 
-def accuracy(track, calib, n_per_preset: int, config: DetectorConfig, world: World) -> dict:
+def accuracy(
+    track, calib, n_per_preset: int, config: DetectorConfig, world: World, calibrated=None
+) -> dict:
     """Tables I-II: each detector from scratch on random hovering poses, both lightings.
 
     The images come from the world's render camera (through H.264 under real); every detector
-    is given the nominal calibration `calib`.
+    is given the nominal calibration `calib`, and with `calibrated` (a CameraCalibration found
+    from chessboard views, never the truth) both detectors also run with that one.
     """
     gate = track.gates[0]
     k, dist = calib.camera_matrix, calib.distortion
@@ -530,6 +539,10 @@ def accuracy(track, calib, n_per_preset: int, config: DetectorConfig, world: Wor
     }
     for name, change in ACCURACY_VARIANTS.items():
         makers[name] = lambda change=change: GateDetector(replace(config, **change), k, dist)
+    if calibrated is not None:
+        kc, dc = calibrated.camera_matrix, calibrated.distortion
+        makers[CALIBRATED["ours"]] = lambda: GateDetector(config, kc, dc)
+        makers[CALIBRATED["baseline"]] = lambda: BaselineDetector(config, kc, dc)
     mismatched = render_calib is not calib
     names = list(makers) + ([NOMINAL_CAMERA] if mismatched else [])
     errs: dict[str, list] = {name: [] for name in names}
@@ -568,6 +581,41 @@ def accuracy(track, calib, n_per_preset: int, config: DetectorConfig, world: Wor
             ),
         }
     return out
+
+
+def self_calibration(world: World, seed: int, result: dict):
+    """Calibrate the world's camera as a user would: chessboard views through the channel.
+
+    The views come from the render (true) camera, through H.264 under real; the detectors get
+    only what `tello-race calibrate`'s core makes of them. Records it in `result`.
+    """
+    from gate_perception.calibrate import calibrate
+    from tello_sim.chessboard import channel_views
+
+    t0 = time.perf_counter()
+    views = channel_views(
+        world.draw.render_calibration, world.config, n=CALIBRATION_VIEWS, seed=seed
+    )
+    fitted = calibrate(views)
+    c, truth = fitted.calibration, world.draw.render_calibration
+    errors = {
+        name: getattr(c, name) - getattr(truth, name) for name in ("fx", "fy", "cx", "cy")
+    }
+    print(
+        f"\nSelf-calibration ({len(views)} chessboard views through the channel, "
+        f"{time.perf_counter() - t0:.1f} s): {fitted.summary()}; off the render camera by "
+        + " ".join(f"{n} {v:+.2f}" for n, v in errors.items())
+        + " px"
+    )
+    result["self_calibration"] = {
+        "views": len(views),
+        "used": len(fitted.used),
+        "rms_px": fitted.rms_px,
+        "camera_matrix": np.asarray(c.camera_matrix).tolist(),
+        "distortion": np.ravel(c.distortion).tolist(),
+        "error_vs_render_px": errors,
+    }
+    return c
 
 
 def real_photos(repeats: int) -> dict:
@@ -634,6 +682,12 @@ def main(argv: list[str]) -> int:
         default=[],
         choices=PARTS,
         help="leave a part out (repeatable); each part prints its table as soon as it is done",
+    )
+    ap.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="part 2 also with the calibration tello-race calibrate finds from chessboard "
+        "views of the render camera (through the channel): columns 'calibrated'",
     )
     args = ap.parse_args(argv)
     sys.stdout.reconfigure(line_buffering=True)  # a long run shows each part when done
@@ -767,18 +821,21 @@ def main(argv: list[str]) -> int:
         )
 
     if "accuracy" not in args.skip:
-        acc = accuracy(track, calib, 40 if args.quick else 150, config, world)
+        calibrated = self_calibration(world, args.seed, result) if args.calibrate else None
+        acc = accuracy(track, calib, 40 if args.quick else 150, config, world, calibrated)
         print(
             f"\nAccuracy vs ground truth: {acc['samples']} random poses 0.6-2.5 m, +-30 deg, "
             f"both presets (detected: ours {acc['ours']['detected']}, "
             f"baseline {acc['baseline']['detected']})"
         )
-        variant_names = list(ACCURACY_VARIANTS) + (
-            [NOMINAL_CAMERA] if NOMINAL_CAMERA in acc else []
-        )
+        variant_names = [
+            n for n in (*ACCURACY_VARIANTS, NOMINAL_CAMERA, *CALIBRATED.values()) if n in acc
+        ]
+        labels = {n: n if n in CALIBRATED.values() else f"ours, {n.split(' (')[0]}"
+                  for n in variant_names}
         print(
             f"{'mean abs error':<16} {'paper':>8} {'baseline':>9} {'ours':>8}   "
-            + "   ".join(f"ours, {n.split(' (')[0]}" for n in variant_names)
+            + "   ".join(labels[n] for n in variant_names)
         )
         variants = [acc[n] for n in variant_names]
         for ax in "xyz":
@@ -787,7 +844,7 @@ def main(argv: list[str]) -> int:
                 f"{acc['baseline']['pose_mae_mm'][ax]:9.2f} "
                 f"{acc['ours']['pose_mae_mm'][ax]:8.2f}   "
                 + "   ".join(
-                    f"{v['pose_mae_mm'][ax]:{len('ours, ' + n.split(' (')[0])}.2f}"
+                    f"{v['pose_mae_mm'][ax]:{len(labels[n])}.2f}"
                     for n, v in zip(variant_names, variants)
                 )
             )
@@ -797,7 +854,7 @@ def main(argv: list[str]) -> int:
                 f"{acc['baseline']['angle_mae_deg'][ax]:9.2f} "
                 f"{acc['ours']['angle_mae_deg'][ax]:8.2f}   "
                 + "   ".join(
-                    f"{v['angle_mae_deg'][ax]:{len('ours, ' + n.split(' (')[0])}.2f}"
+                    f"{v['angle_mae_deg'][ax]:{len(labels[n])}.2f}"
                     for n, v in zip(variant_names, variants)
                 )
             )
@@ -846,6 +903,7 @@ def main(argv: list[str]) -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     name = "perception" + ("_ideal" if world.name == "ideal" else "")
     name += "_quick" if args.quick else ""
+    name += "_calibrated" if args.calibrate and "accuracy" not in args.skip else ""
     if args.skip:  # a partial run does not overwrite the whole one
         name += "_" + "_".join(part for part in PARTS if part not in args.skip)
     (OUT / f"{name}.json").write_text(json.dumps(result, indent=2))
