@@ -1,10 +1,10 @@
 """`tello-race calibrate`: a camera calibration file from chessboard images. No ROS.
 
-    tello-race calibrate --images DIR_OR_GLOB [--board 9x6] [--square-m 0.025]
-                         [--min-images 8] --out FILE.yaml
+    tello-race calibrate (--images DIR_OR_GLOB | --from-bag BAG [--every N]) [--board 9x6]
+                         [--square-m 0.025] [--min-images 8] --out FILE.yaml
 
 Exit 0 with the file written, 2 with the reason on bad input (no or unreadable images, mixed
-sizes, too few views with the board found, a bad --board).
+sizes, too few views with the board found, a bad --board, a folder that is no bag).
 """
 
 from __future__ import annotations
@@ -32,8 +32,15 @@ def build_parser() -> argparse.ArgumentParser:
         description="Calibrate the camera (plumb_bob) from images of a printed chessboard and "
         "write a camera_calibration YAML file for gate_detector's camera_file.",
     )
-    p.add_argument("--images", required=True,
-                   help="a folder of images, or a glob such as 'shots/*.png' (quote it)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--images",
+                     help="a folder of images, or a glob such as 'shots/*.png' (quote it)")
+    src.add_argument("--from-bag", metavar="BAG",
+                     help="a rosbag2 folder (e.g. tello-race's DIR/bag): its image_raw, else "
+                          "image_raw/compressed")
+    p.add_argument("--every", type=int, default=10,
+                   help="with --from-bag: use every N-th frame (consecutive frames of a held "
+                        "board are near duplicates)")
     p.add_argument("--board", default="9x6",
                    help="inner corners COLSxROWS (squares per row - 1 x per column - 1)")
     p.add_argument("--square-m", type=float, default=0.025,
@@ -51,8 +58,12 @@ def main(argv: list[str]) -> int:
     try:
         cols, rows = parse_board(args.board)
         board = BoardConfig(cols, rows, args.square_m, args.min_images, args.camera_name)
-        paths = image_paths(args.images)
-        result = calibrate(read_images(paths), board)
+        if args.from_bag:
+            from gate_perception.calibrate_bag import bag_views
+            views = bag_views(args.from_bag, args.every)
+        else:
+            views = read_images(image_paths(args.images))
+        result = calibrate(views, board)
         comment = (
             f"Calibrated by tello-race calibrate from {len(result.used)} views of a "
             f"{cols}x{rows} chessboard ({args.square_m} m squares);\n"
