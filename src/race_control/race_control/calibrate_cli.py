@@ -59,7 +59,7 @@ def main(argv: list[str]) -> int:
         cols, rows = parse_board(args.board)
         board = BoardConfig(cols, rows, args.square_m, args.min_images, args.camera_name)
         if args.from_bag:
-            from gate_perception.calibrate_bag import bag_views
+            from .calibrate_bag import bag_views
             views = bag_views(args.from_bag, args.every)
         else:
             views = read_images(image_paths(args.images))

@@ -13,7 +13,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from .calibrate import CalibrateError
+from gate_perception.calibrate import CalibrateError
 
 RAW_SUFFIX, COMPRESSED_SUFFIX = "image_raw", "image_raw/compressed"
 
