@@ -73,7 +73,7 @@ def test_mixed_image_sizes_are_an_error_naming_both(raw_views):
     "kwargs, match",
     [
         ({"cols": 2}, "at least 3x3"),
-        ({"cols": 6, "rows": 6}, "cols != rows"),
+        ({"rows": 2}, "at least 3x3"),
         ({"square_m": 0.0}, "square size"),
         ({"square_m": float("nan")}, "square size"),
         ({"min_images": 1}, "min_images"),

@@ -43,10 +43,9 @@ class BoardConfig:
         """Reject a board OpenCV cannot search for or a non-physical square."""
         if not (isinstance(self.cols, int) and isinstance(self.rows, int)):
             raise CalibrateError(f"board corners must be integers, got {self.cols}x{self.rows}")
-        if self.cols < 3 or self.rows < 3 or self.cols == self.rows:
+        if self.cols < 3 or self.rows < 3:
             raise CalibrateError(
-                f"board must have at least 3x3 inner corners and cols != rows (so its "
-                f"orientation is unambiguous), got {self.cols}x{self.rows}"
+                f"board must have at least 3x3 inner corners, got {self.cols}x{self.rows}"
             )
         if not (np.isfinite(self.square_m) and 0.0 < self.square_m <= 1.0):
             raise CalibrateError(f"square size must be in (0, 1] m, got {self.square_m}")
