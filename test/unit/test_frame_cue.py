@@ -148,3 +148,59 @@ def test_bad_frame_cue_settings_are_refused():
         DetectorConfig(frame=FrameCueConfig(hue_tolerance_deg=0.0)).validate()
     with pytest.raises(ConfigError, match="frame_cue must be on"):
         DetectorConfig(markers=False, frame_cue=False).validate()
+
+
+def _pass_of_gate_0(step_m: float = 0.02) -> list[tuple[np.ndarray, float]]:
+    """Return the drone poses (position, yaw) of drone_frame's pass of gate 0, then its turn.
+
+    As flown in the graph race that stopped after gate 0 (its ground truth): fly_through from
+    0.9 m before gate 0, nose 6.6 deg left, 0.3 m/s; 0.4 m past the gate the pass is counted
+    and rotate_to_marker turns right to -10 deg.
+    """
+    poses = []
+    start, end = np.array([1.10, 0.10, 1.0]), np.array([2.40, 0.28, 1.0])
+    n = int(round(float(np.linalg.norm(end - start)) / step_m))
+    for k in range(n + 1):
+        poses.append((start + (end - start) * k / n, math.radians(6.6)))
+    for yaw_deg in np.arange(6.6, -10.0, -1.0):
+        poses.append((end, math.radians(float(yaw_deg))))
+    return poses
+
+
+@pytest.mark.parametrize("late_frames", [0, 10])
+def test_after_a_pass_the_gate_beyond_is_not_taken_for_the_next(late_frames):
+    """A track without markers: after gate 0, the opening the drone turns to is gate 1 or none.
+
+    The runner tells the detector the next gate when the strategy counts the pass, 0.4 m
+    beyond the gate, and over the graph a parameter call later still (`late_frames`). Until
+    then gate 0 (expected) is out of view behind the drone and gate 1 (lookahead) leaves the
+    view at its side, while gate 2 stays ahead: it used to get the expected id, kept it by
+    continuity, and drone_frame flew at it as gate 1 (and passed beside gate 1). What a user
+    cares about: every id the detector reports is that gate's (its pose within 0.25 m of the
+    truth), and from the count on the gate handed to the strategy is gate 1, never gate 2.
+    Between the count and the late call an opening may still carry the passed gate's id: the
+    strategy then wants the gate it is (gate 1), so only the chosen one is checked there.
+    """
+    track = load_track(params_dir() / "tracks" / MARKERLESS)
+    renderer = CameraRenderer(track, CAL, lighting="daylight", seed=3)
+    det = _detector(MARKERLESS, lookahead_id=1)
+    poses = _pass_of_gate_0()
+    count_at = next(k for k, (p, _) in enumerate(poses) if p[0] >= 2.40)
+    switch_at = count_at + late_frames
+    chosen_after: list[int] = []
+    for k, (pos, yaw) in enumerate(poses):
+        if k == switch_at:
+            det.set_selection("expected_id", 1, -1)
+        image = renderer.render(pos, yaw, velocity_world=np.array([0.3, 0.0, 0.0]))
+        result = det.detect(image)
+        truths = [gate_pose_in_optical(g, pos, yaw)[0] for g in track.gates]
+        told = not (count_at <= k < switch_at)
+        for g in result.gates if told else []:
+            err = float(np.linalg.norm(g.position_m - truths[g.marker_id]))
+            assert err < 0.25, f"frame {k} at x={pos[0]:.2f}: id {g.marker_id} is {err:.2f} m off"
+        if k >= count_at and result.chosen is not None:
+            errs = [float(np.linalg.norm(result.chosen.position_m - t)) for t in truths]
+            chosen_after.append(int(np.argmin(errs)))
+            assert min(errs) < 0.25, f"frame {k}: the chosen gate is {min(errs):.2f} m off"
+    assert 2 not in chosen_after, f"gate 2 handed to the strategy: {chosen_after}"
+    assert chosen_after and set(chosen_after) == {1}, "gate 1 is found in the turn"

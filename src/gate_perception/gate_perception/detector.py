@@ -36,7 +36,8 @@ per marker) lives in baseline.py for the benchmark; this one is the fast and acc
   centre confirms it ("fused": the marker's id and pose, the more accurate where both are
   seen); an opening alone takes the id of the gate it continues (its last pose within
   `frame_match_m`), else the expected gate's (or, while that is seen elsewhere, the
-  lookahead's): "frame".
+  lookahead's): "frame". On a track without markers the ids follow the flight order along
+  the range: an opening beyond a gate with an id is a later gate, never the one still expected.
 
 OpenCV >= 4.7 and 5.x: `markers_from_aruco` accepts ids as None (4.x, nothing found), an empty
 array (5.x), (N, 1) (4.x) or (N,) (5.x).
@@ -177,6 +178,10 @@ class DetectorConfig:
     #: an opening continues a gate whose last pose (this recent) is within frame_match_m
     frame_keep_frames: int = 15
     frame_match_m: float = 0.3
+    #: a track without markers: a gate seen before is taken for a new opening only when the
+    #: drone could have come that near or far since, at this speed (1.0: full stick) and 30
+    #: frames a second (frames dropped make the time shorter: the test is stricter, not looser)
+    frame_max_speed_mps: float = 1.0
 
     def validate(self) -> None:
         if (
@@ -253,6 +258,10 @@ class DetectorConfig:
             raise ConfigError(f"frame_depth_m must be in [0, 1) m, got {self.frame_depth_m}")
         if self.frame_keep_frames < 0 or not self.frame_match_m > 0:
             raise ConfigError("frame_keep_frames must be >= 0 and frame_match_m > 0")
+        if not (math.isfinite(self.frame_max_speed_mps) and self.frame_max_speed_mps > 0):
+            raise ConfigError(
+                f"frame_max_speed_mps must be positive, got {self.frame_max_speed_mps!r}"
+            )
         probe = cv_compat.detector_parameters()
         for name in self.aruco_parameters:
             if not hasattr(probe, name):
@@ -618,6 +627,12 @@ class GateDetector:
         self._nearer_unseen = paint_px > 2.0 * explained_px + 0.02 * area
         frames.sort(key=lambda g: g.distance_m)
         out = list(gates)
+        if self._in_flight_order():
+            for f, gate_id in zip(frames, self._ids_in_order(frames, out)):
+                if gate_id is not None:
+                    out.append(replace(f, marker_id=gate_id))
+            out.sort(key=lambda g: g.distance_m)
+            return out
         taken: set[int] = set()
         for f in frames:
             # an opening around a marker's gate centre is that gate: its pose, the marker's id
@@ -755,6 +770,95 @@ class GateDetector:
         if len(ids) == 1:
             return next(iter(ids))
         return None
+
+    def _in_flight_order(self) -> bool:
+        """Tell whether the gates' ids are their places in flight order (no markers).
+
+        A track without markers is flown in list order and its ids are the gates' indices:
+        in expected_id mode the openings are then told apart by that order (`_ids_in_order`).
+        """
+        cfg = self.config
+        return (cfg.selection == "expected_id" and not cfg.markers
+                and bool(cfg.frame_geometry_by_id))
+
+    def _ids_in_order(
+        self, openings: list[GateDetection], found: list[GateDetection]
+    ) -> list[int | None]:
+        """Return the id of each opening (nearest first) on a track without markers, or None.
+
+        `found`: the gates told already this frame (the close-range fit of the expected one).
+        The gates are flown in list order and, seen from where the drone flies, each one is
+        nearer than those after it: along the range the ids rise. An opening continues the gate
+        it is found at (last seen within frame_keep_frames, within frame_match_m; a gate
+        already flown, before the expected one, is not continued); a continued id that is no
+        longer above the ids nearer to it (an opening came into view between) is told anew.
+        An opening not continued is the first gate after the ones nearer to it (the expected
+        gate when none is), skipping a gate seen elsewhere just now and one last seen at a range
+        the drone could not have left since (`_reachable`). So after the pass of gate k, with
+        gate k+1 in view, the opening beyond is k+2, not the gate still expected (k, flown
+        through and out of view): it keeps id k+2 when the runner moves on to k+1 late, or
+        gate k+1 leaves the view at the side. Beyond a nearer gate not whole in view
+        (`_nearer_unseen`) an opening not continued gets no id.
+        """
+        cfg = self.config
+        ids = sorted(self._frame_ids())
+        used = {g.marker_id for g in found}
+        recent = {
+            i: p for i, (p, n, _) in self._last_seen.items()
+            if self._frame_no - n <= cfg.frame_keep_frames and i not in used
+            and i >= cfg.expected_id
+        }
+        labels: list[int | None] = []
+        for f in openings:
+            near = [
+                (float(np.linalg.norm(p - f.position_m)), i) for i, p in recent.items()
+                if i not in labels and float(np.linalg.norm(p - f.position_m)) < self._match_m(f)
+            ]
+            labels.append(min(near)[1] if near else None)
+        # an id continued this frame is no evidence against a nearer opening being that gate
+        # (the farther one was told it while the nearer was not in view): see below
+        continued = {i for i in labels if i is not None}
+        for k, f in enumerate(openings):
+            before = [g.marker_id for g in found if g.distance_m < f.distance_m]
+            before += [i for i in labels[:k] if i is not None]
+            floor = max([cfg.expected_id] + [i + 1 for i in before])
+            if labels[k] is not None:
+                if labels[k] < floor:
+                    labels[k] = None  # out of order: told anew below
+                else:
+                    continue
+            if self._nearer_unseen:
+                continue
+            taken = used | {i for i in labels[:k] if i is not None}
+            labels[k] = next(
+                (
+                    i for i in ids
+                    if i >= floor and i not in taken
+                    and (i in continued or (i not in recent and self._reachable(i, f)))
+                ),
+                None,
+            )
+            # a farther opening that continued an id this one needs is told anew after it
+            for j in range(k + 1, len(openings)):
+                if labels[k] is not None and labels[j] is not None and labels[j] <= labels[k]:
+                    labels[j] = None
+        return labels
+
+    def _reachable(self, gate_id: int, f: GateDetection) -> bool:
+        """Tell whether gate `gate_id`, where last seen, could be at opening `f`'s range now.
+
+        Range, not position: a turn moves a gate across the view, a flight only changes its
+        range by the distance flown (at most frame_max_speed_mps, 30 frames a second). A gate
+        never seen is reachable.
+        """
+        last = self._last_seen.get(gate_id)
+        if last is None:
+            return True
+        position, frame_no, _ = last
+        flown_m = self.config.frame_max_speed_mps * (self._frame_no - frame_no) / 30.0
+        now_m = float(np.linalg.norm(f.position_m))
+        # the openings' ranges are good to ~2 % (bench_frame_cue.py): 5 % and 0.1 m spare
+        return abs(now_m - float(np.linalg.norm(position))) <= flown_m + 0.1 + 0.05 * now_m
 
     def _gate_from_opening(
         self, corners_px: np.ndarray, frame: FrameGeometry
