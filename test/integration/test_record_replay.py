@@ -3,10 +3,10 @@
 One race for both (8 s after start, images at 10 Hz to keep the raw frames ~300 MB): the bag
 must open in rosbags' reader and in the mcap reader with its ROS 2 decoder, hold every topic of
 the race with counts and stamps that agree with what the race itself reported, and a replay
-from its raw frames must reproduce every recorded gate pose from the detector's reset before
-takeoff on (same image stamps, within 1 mm). Before the reset the race's detector may have
-answered frames the recorder had not yet heard (DDS discovery on a loaded machine): CI once saw
-1.4 mm there.
+from its raw frames must reproduce every recorded gate pose from the detector's reset after
+the takeoff climb on (same image stamps, within 1 mm). Before the reset the race's detector may
+have answered frames the recorder had not yet heard (DDS discovery on a loaded machine): CI once
+saw 1.4 mm there.
 """
 from __future__ import annotations
 

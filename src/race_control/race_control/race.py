@@ -136,9 +136,9 @@ class Race:
         self._start()
         self._wait_for_images()
         self._wait_for_services()
-        self._reset_detector()
         self._takeoff()
         self._wait_airborne()
+        self._reset_detector()
         self._start_controller()
         try:
             self._race_loop()
@@ -250,12 +250,16 @@ class Race:
                                    f"{self.args.startup_timeout} s")
 
     def _reset_detector(self) -> None:
-        """Start the detector's history at a frame the bag holds, before takeoff.
+        """Start the detector's history at a frame the bag holds, once the drone hovers.
 
         The detector answers frames from its start, and the recorder hears it only once DDS
         discovery has matched them (seconds later on a loaded machine): tracks built on frames
         the bag never heard would make a replay differ. After the reset the detector's history
-        starts after the frame its answer names, and the note says which.
+        starts after the frame its answer names, and the note says which. After the climb, not
+        before the takeoff: on a track without markers the ids go by what is seen first, and
+        from the floor the first gate can be above the view while the second is in it (it got
+        the first gate's id and the drone flew at it); from the hover height, as the offline
+        loop starts, the first gate is the nearest in view.
         """
         m = self.monitor
         if self.tap is not None:

@@ -8,8 +8,8 @@ bag see the same thing; a frame the race's detector never got (its answer, `gate
 missing from the bag) is left out, so the detector sees what it saw then. What the runner
 told the nodes during the race (the detector's next gate, the controller's start, strategy
 switches) is told again after the same frame. Gate poses are compared from the detector's
-reset before takeoff on (`gate_pose.compared_after_stamp_ns`; those before it apart, under
-`before_reset`): from there the race's detector saw only frames the bag holds.
+reset after the takeoff climb on (`gate_pose.compared_after_stamp_ns`; those before it apart,
+under `before_reset`): from there the race's detector saw only frames the bag holds.
 
 Writes DIR/bag (the new race: the replayed gate poses, commands, phases), DIR/report.json (the
 race's as recorded, the replay's own perception and latency figures, and under `replay` how its
