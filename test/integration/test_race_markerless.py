@@ -23,12 +23,6 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[2]
 
 
-@pytest.mark.xfail(
-    reason="known, open (#12): through the graph the race stops after gate 0 in 4 of 6 runs "
-    "on this machine (drone_frame counts passes the referee does not see: the opening it flies "
-    "at after gate 0 is not gate 1's); the offline loop below flies it 3/3",
-    strict=False,
-)
 def test_drone_frame_flies_the_markerless_track_through_every_gate(ros_env, tmp_path):
     out = tmp_path / "markerless"
     argv = [
