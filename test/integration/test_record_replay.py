@@ -140,7 +140,7 @@ def test_replay_reproduces_the_recorded_gate_poses(race, tmp_path):
     report = json.loads((replay_out / "report.json").read_text())
     r = report["replay"]
     assert r["images"] == f"{NS}/image_raw" and r["frames_unanswered"] == 0
-    # every frame the race's detector answered after its reset (before takeoff) is in the bag
+    # every frame the race's detector answered after its reset (after the climb) is in the bag
     assert r["frames_answered_not_in_bag"] == 0, r
     g = r["gate_pose"]
     assert g["compared_after_stamp_ns"] is not None, "the race recorded no detector reset"
@@ -149,7 +149,8 @@ def test_replay_reproduces_the_recorded_gate_poses(race, tmp_path):
     assert g["diff_mm_max"] < 1.0, g
     # its own bag, report and picture, like a race
     replayed = _messages(replay_out / "bag")
-    assert len(replayed[f"{NS}/gate_pose"]) == g["replayed"]
+    # the takeoff climb's gate poses come before the reset, counted apart
+    assert len(replayed[f"{NS}/gate_pose"]) == g["replayed"] + g["before_reset"]["replayed"]
     assert f"{NS}/cmd_vel" in replayed and f"{NS}/phase" in replayed
     assert report["perception"]["frames"] == r["frames"]
     assert (replay_out / "track.png").stat().st_size > 10_000
