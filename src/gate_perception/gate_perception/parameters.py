@@ -79,5 +79,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _ro("frame_continue_frames", 8, "close range, one side of the opening in view: frames in "
         "a row its pose may come from that side with depth, height and rotation carried on at "
         "constant velocity (source predicted; 0: off)", range=(0, 100)),
+    _ro("frame_max_speed_mps", 1.0, "a track without markers: a gate seen before is taken "
+        "for a new opening only when the drone could have come that near or far since, at this "
+        "speed (1.0: full stick)", range=(0.05, 10.0)),
     _ro("stats_period_s", 10.0, "log the detect_ms median this often", range=(0.1, 3600.0)),
 )
