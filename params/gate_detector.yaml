@@ -76,5 +76,8 @@
     # side with depth, height and rotation carried on at constant velocity (source predicted;
     # 0: off) [read-only]
     frame_continue_frames: 8
+    # a track without markers: a gate seen before is taken for a new opening only when the
+    # drone could have come that near or far since, at this speed (1.0: full stick) [read-only]
+    frame_max_speed_mps: 1.0
     # log the detect_ms median this often [read-only]
     stats_period_s: 10.0

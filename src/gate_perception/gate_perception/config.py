@@ -60,6 +60,7 @@ def config_from_values(v: Mapping[str, Any], cues: TrackCues) -> DetectorConfig:
         frame_match_m=v["frame_match_m"],
         frame_keep_frames=v["frame_keep_frames"],
         frame_continue_frames=v["frame_continue_frames"],
+        frame_max_speed_mps=v["frame_max_speed_mps"],
         selection=v["selection"],
         expected_id=v["expected_id"],
         lookahead_id=v["lookahead_id"],
