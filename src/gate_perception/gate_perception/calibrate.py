@@ -2,7 +2,7 @@
 
 The detector's pose is only as good as the camera model it is given: a Tello differs from the
 calibration we ship by several pixels in the principal point, which moves a gate 2 m away by
-centimetres. This module finds a chessboard in each image (findChessboardCorners refined by
+centimetres. This module finds a chessboard in each image (findChessboardCornersSB refined by
 cornerSubPix, the same API on OpenCV 4.6 and 5), fits the plumb_bob model (fx fy cx cy and
 k1 k2 p1 p2 k3) with cv2.calibrateCamera and writes it in the camera_calibration YAML format
 that tello_common.calibration.load_calibration reads.
@@ -96,10 +96,13 @@ class CalibrationResult:
 def find_corners(image: np.ndarray, board: BoardConfig) -> np.ndarray | None:
     """Return the board's inner corners ((N, 1, 2) float32, sub-pixel) in `image`, or None."""
     gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-    found, corners = cv2.findChessboardCorners(gray, board.pattern_size, flags=flags)
+    # the sector-based search: ~0.1 s a view whether the board is there or not, where the
+    # classic findChessboardCorners spent 11 s a view on OpenCV 4.6 (1 s on 5) looking for a
+    # board of the wrong size (a user's wrong --board)
+    found, corners = cv2.findChessboardCornersSB(gray, board.pattern_size)
     if not found or corners is None:
         return None
+    corners = np.ascontiguousarray(corners, dtype=np.float32).reshape(-1, 1, 2)
     # the refinement window must stay inside one square: far boards have squares of ~15 px,
     # and a window reaching the next corner pulls the estimate toward it
     pts = corners.reshape(board.rows, board.cols, 2)
