@@ -21,8 +21,8 @@ import time
 
 import numpy as np
 
-from gate_perception.detector import DetectorConfig, GateDetector
-from gate_perception.track_geometry import cues_from_track
+from gate_perception.config import config_for_track
+from gate_perception.detector import GateDetector
 from tello_common.calibration import load_calibration
 from tello_common.paths import default_camera_file, params_dir
 from tello_common.track import load_track
@@ -50,17 +50,8 @@ def approach(track_name: str, lighting: str, seed: int = 3):
 def detector(track_name: str, **overrides) -> GateDetector:
     """Return the race's detector on this track (expected gate 0), with `overrides`."""
     cal = load_calibration(default_camera_file())
-    cues = cues_from_track(str(params_dir() / "tracks" / track_name))
-    cfg = DetectorConfig(
-        dictionary=cues.dictionary,
-        geometry_by_id=cues.geometry_by_id,
-        only_known_ids=True,
-        markers=cues.markers,
-        frame_geometry_by_id=cues.frames_by_id,
-        selection="expected_id",
-        expected_id=0,
-        frame_cue=True,
-    )
+    cfg = config_for_track(params_dir() / "tracks" / track_name,
+                           {"selection": "expected_id", "expected_id": 0, "frame_cue": True})
     return GateDetector(replace(cfg, **overrides), cal.camera_matrix, cal.distortion)
 
 

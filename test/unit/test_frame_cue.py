@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
+from gate_perception.config import config_for_track
 from gate_perception.detector import ConfigError, DetectorConfig, GateDetector
 from gate_perception.frame_cue import find_openings, FrameCueConfig
-from gate_perception.track_geometry import cues_from_track
 from tello_common.calibration import load_calibration
 from tello_common.paths import default_camera_file, params_dir
 from tello_common.track import load_track
@@ -28,17 +28,8 @@ LATERAL_M, BELOW_M = 0.05, 0.03  # off the gate's centre line, as a real approac
 
 
 def _detector(track_name: str, **overrides) -> GateDetector:
-    cues = cues_from_track(str(params_dir() / "tracks" / track_name))
-    cfg = DetectorConfig(
-        dictionary=cues.dictionary,
-        geometry_by_id=cues.geometry_by_id,
-        only_known_ids=True,
-        markers=cues.markers,
-        frame_geometry_by_id=cues.frames_by_id,
-        selection="expected_id",
-        expected_id=0,
-        frame_cue=True,
-    )
+    cfg = config_for_track(params_dir() / "tracks" / track_name,
+                           {"selection": "expected_id", "expected_id": 0, "frame_cue": True})
     return GateDetector(replace(cfg, **overrides), CAL.camera_matrix, CAL.distortion)
 
 

@@ -15,7 +15,7 @@ from tello_common.track import parse_colour, TrackError
 from .detector import DetectorConfig, GateGeometry
 from .frame_cue import FrameCueConfig, FrameGeometry
 from .parameters import PARAMETERS
-from .track_geometry import TrackCues
+from .track_geometry import cues_from_track, TrackCues
 
 #: parameters of the node that do not shape the detector (the node's own plumbing)
 NOT_DETECTOR = ("track", "camera_file", "stats_period_s")
@@ -78,3 +78,11 @@ def config_from_values(v: Mapping[str, Any], cues: TrackCues) -> DetectorConfig:
     )
     cfg.validate()
     return cfg
+
+
+def config_for_track(track: str | Path, values: Mapping[str, Any] | None = None) -> DetectorConfig:
+    """Return the detector the node would run on a track file, with parameter `values`.
+
+    The table's defaults where `values` has none; ConfigError names a bad value or track.
+    """
+    return config_from_values(checked_values(dict(values or {})), cues_from_track(str(track)))

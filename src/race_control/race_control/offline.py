@@ -103,9 +103,8 @@ def fly_offline(
     realism_set: Mapping[str, Any] | None = None,
     detector_params: Mapping[str, Any] | None = None,
 ) -> OfflineResult:
-    from gate_perception.config import checked_values, config_from_values
+    from gate_perception.config import config_for_track
     from gate_perception.detector import GateDetector
-    from gate_perception.track_geometry import cues_from_track
     from tello_common.calibration import load_calibration
     from tello_common.frames import quaternion_to_matrix
     from tello_common.paths import default_camera_file, params_dir, resolve_param_path
@@ -135,17 +134,16 @@ def fly_offline(
         out_drawn = world.draw.as_report()
     else:
         out_drawn = None
-    cues = cues_from_track(str(track_path))
     from .course import expected_ids, GateOrder, search_directions
 
     ids = expected_ids(track) if gate_order else None
     # the node's parameter file and the runner's selection, as the graph starts gate_detector;
     # then --detector-set (DetectorConfig fields, some not node parameters)
-    detector_values = checked_values({
+    config = config_for_track(track_path, {
         **parameters_from_yaml(params_dir() / "gate_detector.yaml"),
         **({"selection": "expected_id", "expected_id": ids[0]} if ids else {}),
     })
-    config = replace(config_from_values(detector_values, cues), **dict(detector_params or {}))
+    config = replace(config, **dict(detector_params or {}))
     config.validate()
     detector = GateDetector(config, calib.camera_matrix, calib.distortion)
     s = make_strategy(strategy, values, gates_total=len(track.gates))
