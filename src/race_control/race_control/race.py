@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import importlib.util
-import json
 import math
 import os
 from pathlib import Path
@@ -276,11 +275,7 @@ class Race:
             m.say(f"detector reset: {msg}")
             return
         if self.tap is not None:
-            try:
-                after = json.loads(msg)["after_stamp_ns"]
-            except (ValueError, KeyError, TypeError):
-                after = "latest"
-            self.tap.note_service("gate_detector", DETECTOR_RESET, after_stamp_ns=after)
+            self.tap.note_detector_reset(msg)
 
     def _takeoff(self) -> None:
         ok, msg = self.monitor.call_trigger("takeoff", timeout_s=30.0, give_up=self.dead)

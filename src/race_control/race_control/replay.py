@@ -333,13 +333,10 @@ class Replay:
         if "service" in note:
             ok, why = m.call_trigger(note["service"], timeout_s=10.0)
             m.say(f"{note['node']}: {note['service']} {'ok' if ok else 'failed: ' + why}")
-            after: int | None | str = "latest"
             if ok and note["service"] == DETECTOR_RESET:
-                try:
-                    after = json.loads(why)["after_stamp_ns"]
-                except (ValueError, KeyError, TypeError):
-                    pass
-            self.tap.note_service(note["node"], note["service"], after_stamp_ns=after)
+                self.tap.note_detector_reset(why)
+            else:
+                self.tap.note_service(note["node"], note["service"])
             return
         ok, why = m.set_parameter(note["node"], note["name"], note["value"], timeout_s=5.0)
         if not ok:

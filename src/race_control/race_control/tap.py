@@ -23,6 +23,7 @@ from rclpy.serialization import deserialize_message
 
 from tello_common.stamps import nanoseconds_from_stamp
 
+from .graph import DETECTOR_RESET
 from .recorder import (
     BODY_FRAME,
     CAMERA_FRAME,
@@ -156,6 +157,19 @@ class Tap:
         if after_stamp_ns != "latest":
             record["after_stamp_ns"] = after_stamp_ns
         self.note(record)
+
+    def note_detector_reset(self, answer: str) -> None:
+        """Record the detector's reset after the frame its answer names (JSON after_stamp_ns).
+
+        An answer that names none is recorded after the latest frame the tap heard answered.
+        """
+        import json
+
+        try:
+            after: int | None | str = json.loads(answer)["after_stamp_ns"]
+        except (ValueError, KeyError, TypeError):
+            after = "latest"
+        self.note_service("gate_detector", DETECTOR_RESET, after_stamp_ns=after)
 
     def note(self, record: dict) -> None:
         """Record on runner/parameters (JSON) what the runner told a node, and when.
