@@ -20,11 +20,6 @@ from rclpy.qos import qos_profile_sensor_data, QoSProfile
 
 class RosProbe:
     def __init__(self, domain_id: int, name: str = "test_probe") -> None:
-        # the probe publishes 2 MB frames in some tests: with Fast DDS's default 512 KB
-        # shared-memory segment a best-effort 2 MB sample is split and was lost 50 times in a
-        # row on a loaded CI run; the nodes and the runner write with this profile already
-        from tello_common.dds import apply_large_image_profile
-        apply_large_image_profile()
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node(name, context=self.context)
