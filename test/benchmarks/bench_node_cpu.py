@@ -151,9 +151,12 @@ def window_rates(sampler: Sampler, warmup_s: float, stamps: dict[str, list[float
 
 
 def free_udp_port() -> int:
-    """Return a UDP port free on 127.0.0.1 now (random: less reuse by concurrent runs)."""
+    """Return a UDP port free on 127.0.0.1 now (random: less reuse by concurrent runs).
+
+    Above the ephemeral ports and the DDS ports of domains 0..101, which end at 32660.
+    """
     while True:
-        port = random.randint(20000, 59000)
+        port = random.randint(61000, 65500)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             try:
                 s.bind(("127.0.0.1", port))

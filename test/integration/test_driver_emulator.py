@@ -32,10 +32,13 @@ REPO = Path(__file__).resolve().parents[2]
 def free_udp_port(ip: str = "127.0.0.1") -> int:
     """Return a port free on `ip` right now.
 
-    It comes from a random range, so concurrent runs reuse ports less.
+    It comes from a random range, so concurrent runs reuse ports less. The range lies above
+    the kernel's ephemeral ports and above every DDS port of the test domains (1..100 use
+    7650-32660): a port among those got the participants' RTPS datagrams on the emulator's
+    command port.
     """
     for _ in range(200):
-        port = random.randint(20000, 59000)
+        port = random.randint(61000, 65500)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             try:
                 s.bind((ip, port))

@@ -103,3 +103,29 @@ def test_bad_arguments_exit_2_with_reason(args, reason):
     _out, err = p.communicate(timeout=30)
     assert p.returncode == 2
     assert reason in err
+
+
+def test_a_binary_datagram_gets_an_ascii_reply_and_the_emulator_flies_on():
+    """Any bytes may reach a drone's port (a DDS participant's RTPS once did, and crashed it)."""
+    port, state_port = free_port(), free_port()
+    proc = start("--command-port", str(port), "--state-port", str(state_port), "--no-video")
+    drone = ("127.0.0.1", port)
+    cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    cmd.bind(("127.0.0.1", 0))
+    try:
+        assert ask(cmd, "command", drone) == "ok"
+        rtps = b"RTPS\x02\x03\x01\x0f\xff\xfe\x80 \xe9\x00"  # header of an SPDP announcement
+        cmd.sendto(rtps, drone)
+        cmd.settimeout(3.0)
+        data, _addr = cmd.recvfrom(1024)
+        assert data.startswith(b"unknown command: RTPS")
+        assert all(b < 128 for b in data), data  # the wire stays ASCII
+        assert ask(cmd, "battery?", drone) == "100"  # and the drone still answers
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        cmd.close()

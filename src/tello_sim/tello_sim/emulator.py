@@ -353,8 +353,10 @@ class Emulator:
             self._reply(reply, address)
 
     def _reply(self, text: str, address: tuple[str, int]) -> None:
+        # `unknown command: <text>` echoes what came in, which may be any bytes (a stray RTPS
+        # datagram on our port once crashed the emulator here); the wire is ASCII, as a Tello's
         try:
-            self.sock.sendto(text.encode("ascii"), address)
+            self.sock.sendto(text.encode("ascii", errors="replace"), address)
         except OSError as exc:
             _log.debug(f"reply to {address} failed: {exc}")
 
