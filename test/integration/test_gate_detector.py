@@ -165,7 +165,9 @@ def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(
     probe.subscribe(Float64, f"{NS}/detect_ms", qos=10)
     pub = probe.publisher(Image, f"{NS}/image_raw", qos_profile_sensor_data)
     bad = Image(encoding="yuv422", width=4, height=2, step=8, data=bytes(16))
-    short = _image("bgr8", bgr, 1.0)
+    # a small short frame: a 2 MB one is fragmented, and best effort lost all of 50 of them
+    # on a loaded CI machine; the size check is the same for any size
+    short = _image("bgr8", bgr[:48, :64], 1.0)
     short.data = short.data[:-7]
     empty = Image(encoding="bgr8", width=0, height=0, step=0)
     frames = [("bgr8", bgr), ("rgb8", bgr[:, :, ::-1]), ("mono8", bgr[:, :, 1])]
@@ -195,10 +197,10 @@ def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(
     reply = probe.call(Trigger, f"{NS}/gate_detector/reset", timeout_s=10.0)
     assert reply.success
     assert json.loads(reply.message) == {"after_stamp_ns": int((stamp - 1.0) * 1e9)}
-    # bad frames: each one until its warning shows (best effort may drop a 2 MB frame)
+    # bad frames: each one until its warning shows (best effort may drop one)
     for msg, why in (
         (bad, "unsupported encoding 'yuv422'"),
-        (short, "needs 2073600"),
+        (short, "needs 9216"),
         (empty, "empty image"),
     ):
         for _ in range(50):
