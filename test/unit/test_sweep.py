@@ -233,3 +233,51 @@ def test_detector_settings_reach_the_spec_and_bad_ones_are_exit_2(tmp_path, caps
         )
         assert named in capsys.readouterr().err
     assert not (tmp_path / "races.jsonl").exists()
+
+
+def test_the_parameter_files_are_read_once_and_a_resume_with_other_files_is_refused(
+    tmp_path, monkeypatch, capsys
+) -> None:
+    """An edit while a sweep runs reaches none of its races; resuming after it is refused.
+
+    A sweep once wrote "unknown parameter" rows for every race after a params file changed
+    under it: each race read the files anew.
+    """
+    import shutil
+
+    from race_control.sweep import ParamsMismatchError, run_race
+    from tello_common.paths import params_dir
+
+    mine = tmp_path / "params"
+    shutil.copytree(params_dir(), mine)
+    monkeypatch.setenv("TELLO_RACING_PARAMS", str(mine))
+    controller = mine / "race_controller.yaml"
+    flown = controller.read_text()
+    assert "racing_line.max_speed_mps: 0.8\n" in flown
+    m = Matrix(strategies=("racing_line",), tracks=("three_gates.yaml",), seeds=(1, 2),
+               timeout_s=1.0)
+
+    def edit_then_fly(todo):
+        controller.write_text(flown.replace("max_speed_mps: 0.8\n", "max_speed_mps: -1.0\n"))
+        for spec in todo:
+            yield run_race(spec)
+
+    out = tmp_path / "sweep"
+    out.mkdir()
+    run = run_sweep(m, out, executor=edit_then_fly, progress=False)
+    assert [r["result"] for r in run.rows] == ["timeout", "timeout"]  # flown, with the old file
+    assert {r["params_sha"] for r in run.rows} == {run.params_sha}
+    # a race given no snapshot reads the file as it is now: the check above can fail
+    bare = run_race(m.races()[0])
+    assert bare["result"] == "error" and "max_speed_mps" in bare["reason"]
+    controller.write_text(flown.replace("max_speed_mps: 0.8\n", "max_speed_mps: 0.7\n"))
+    with pytest.raises(ParamsMismatchError, match=run.params_sha):
+        run_sweep(m, out, executor=edit_then_fly, progress=False)
+    argv = ["sweep", "--strategy", "racing_line", "--track", "three_gates.yaml", "--lighting",
+            "daylight", "--realism", "ideal", "--seeds", "1-2", "--timeout", "1.0", "--quiet",
+            "--out", str(out)]
+    assert sweep_main(argv) == 2  # the command line says why, before any race
+    assert "other parameter files" in capsys.readouterr().err
+    controller.write_text(flown)  # the files the rows were flown with: resumed, nothing to run
+    again = run_sweep(m, out, executor=edit_then_fly, progress=False)
+    assert again.ran == 0 and again.params_sha == run.params_sha

@@ -102,6 +102,8 @@ def fly_offline(
     realism: str = "ideal",
     realism_set: Mapping[str, Any] | None = None,
     detector_params: Mapping[str, Any] | None = None,
+    controller_values: Mapping[str, Any] | None = None,
+    detector_values: Mapping[str, Any] | None = None,
 ) -> OfflineResult:
     from gate_perception.config import config_for_track
     from gate_perception.detector import GateDetector
@@ -118,7 +120,9 @@ def fly_offline(
 
     if realism not in PRESETS:
         raise ValueError(f"realism {realism!r}: one of {', '.join(PRESETS)}")
-    values = parameters_from_yaml(params_dir() / "race_controller.yaml")
+    # the parameter files' values (a sweep reads them once and passes them), then `params`
+    values = dict(parameters_from_yaml(params_dir() / "race_controller.yaml")
+                  if controller_values is None else controller_values)
     values.update(params or {})
     track_path = resolve_param_path(track_file, "tracks")
     track = load_track(track_path)
@@ -140,7 +144,8 @@ def fly_offline(
     # the node's parameter file and the runner's selection, as the graph starts gate_detector;
     # then --detector-set (DetectorConfig fields, some not node parameters)
     config = config_for_track(track_path, {
-        **parameters_from_yaml(params_dir() / "gate_detector.yaml"),
+        **(parameters_from_yaml(params_dir() / "gate_detector.yaml")
+           if detector_values is None else detector_values),
         **({"selection": "expected_id", "expected_id": ids[0]} if ids else {}),
     })
     config = replace(config, **dict(detector_params or {}))

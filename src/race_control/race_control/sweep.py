@@ -6,12 +6,18 @@ machine a process pool runs as many as there are cores; with Ray (`ray_address`)
 go to a cluster and a task whose worker died is run again. Every finished race is one JSON line
 in `races.jsonl`, flushed as it arrives, so an interrupted sweep resumes where it stopped: a
 race whose key is already there is not run again.
+
+The parameter files (params/race_controller.yaml, params/gate_detector.yaml) are read once, when
+the sweep starts, and travel with every race (`ParamsSnapshot`): an edit made while a sweep runs
+does not reach its later races, and a Ray worker flies this machine's files, not its own. Each
+row carries the snapshot's hash (`params_sha`); resuming into a races.jsonl written with other
+files is refused (`ParamsMismatchError`), so one summary never mixes two sets of parameters.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 import hashlib
 import itertools
 import json
@@ -25,6 +31,37 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 RESULTS_FILE = "races.jsonl"
 SUMMARY_FILE = "summary.json"
+
+
+class ParamsMismatchError(ValueError):
+    """A sweep would resume into rows flown with other parameter files."""
+
+
+@dataclass(frozen=True)
+class ParamsSnapshot:
+    """The parameter files' values, read once per sweep (flat name -> value, as the nodes')."""
+
+    controller: Mapping[str, Any]
+    detector: Mapping[str, Any]
+
+    @classmethod
+    def read(cls) -> "ParamsSnapshot":
+        """Read params/race_controller.yaml and params/gate_detector.yaml now."""
+        from tello_common.paths import params_dir
+
+        from .strategies import parameters_from_yaml
+
+        return cls(
+            controller=parameters_from_yaml(params_dir() / "race_controller.yaml"),
+            detector=parameters_from_yaml(params_dir() / "gate_detector.yaml"),
+        )
+
+    @property
+    def sha(self) -> str:
+        """Return a short hash of both files' values."""
+        text = json.dumps({"controller": self.controller, "detector": self.detector},
+                          sort_keys=True, separators=(",", ":"), default=str)
+        return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
 @dataclass(frozen=True)
@@ -44,6 +81,9 @@ class RaceSpec:
     realism_set: tuple[tuple[str, Any], ...] = ()
     #: detector (DetectorConfig) field overrides, sorted pairs, e.g. (("frame_cue", True),)
     detector_set: tuple[tuple[str, Any], ...] = ()
+    #: the sweep's parameter files (None: read them when the race starts); not in the key,
+    #: which names the race, not the files' values: `params_sha` in the row does that
+    params: ParamsSnapshot | None = field(default=None, compare=False)
 
     def key(self) -> str:
         """Return a stable id of the race: the same spec always has the same key."""
@@ -52,7 +92,8 @@ class RaceSpec:
 
     def as_dict(self) -> dict[str, Any]:
         """Return the spec as JSON-ready data (overrides as a mapping)."""
-        d = asdict(self)
+        d = asdict(replace(self, params=None))
+        del d["params"]
         d["overrides"] = dict(self.overrides)
         for name in ("realism_set", "detector_set"):
             if d[name]:
@@ -122,6 +163,8 @@ def run_race(spec: RaceSpec) -> dict[str, Any]:
     row: dict[str, Any] = {"key": spec.key(), **spec.as_dict()}
     started = time.monotonic()
     try:
+        params = spec.params or ParamsSnapshot.read()
+        row["params_sha"] = params.sha
         result = fly_offline(
             spec.track,
             spec.strategy,
@@ -132,6 +175,8 @@ def run_race(spec: RaceSpec) -> dict[str, Any]:
             realism=spec.realism,
             realism_set=dict(spec.realism_set),
             detector_params=dict(spec.detector_set),
+            controller_values=params.controller,
+            detector_values=params.detector,
         )
     except Exception as exc:  # noqa: BLE001 - a bad race must not end the sweep; its row says why
         row.update(
@@ -264,6 +309,8 @@ class SweepRun:
     ran: int
     skipped: int
     wall_s: float
+    #: ParamsSnapshot.sha of the files every row was flown with
+    params_sha: str = ""
 
 
 def run_sweep(
@@ -274,10 +321,22 @@ def run_sweep(
     progress: bool = True,
     executor: Callable[..., Iterable[dict[str, Any]]] | None = None,
 ) -> SweepRun:
-    """Run every race of `matrix` not already in out_dir/races.jsonl; return all its rows."""
-    specs = matrix.races()
+    """Run every race of `matrix` not already in out_dir/races.jsonl; return all its rows.
+
+    Raise ParamsMismatchError, before any race, when a row there was flown with other parameter
+    files than the ones this sweep reads now.
+    """
+    params = ParamsSnapshot.read()
+    specs = [replace(s, params=params) for s in matrix.races()]
     path = out_dir / RESULTS_FILE
     done = load_results(path)
+    other = sorted({r["params_sha"] for r in done.values()
+                    if r.get("params_sha") not in (None, params.sha)})
+    if other:
+        raise ParamsMismatchError(
+            f"{path} holds races flown with other parameter files (params_sha "
+            f"{', '.join(other)}; now {params.sha}): give a new --out, or fly them again"
+        )
     todo = [s for s in specs if s.key() not in done]
     jobs = jobs or os.cpu_count() or 1
     started = time.monotonic()
@@ -301,7 +360,8 @@ def run_sweep(
             out.close()
     wall = time.monotonic() - started
     rows = [done[s.key()] for s in specs if s.key() in done]
-    return SweepRun(rows=rows, ran=len(todo), skipped=len(specs) - len(todo), wall_s=wall)
+    return SweepRun(rows=rows, ran=len(todo), skipped=len(specs) - len(todo), wall_s=wall,
+                    params_sha=params.sha)
 
 
 def _progress(total: int, enabled: bool):
@@ -449,6 +509,7 @@ def write_summary(out_dir: Path, run: SweepRun, by: Sequence[str]) -> list[dict[
         "skipped": run.skipped,
         "wall_s": round(run.wall_s, 1),
         "sim_s": round(sum(float(r.get("sim_s") or 0.0) for r in run.rows), 1),
+        "params_sha": run.params_sha,
     }
     (out_dir / SUMMARY_FILE).write_text(json.dumps(doc, indent=2) + "\n")
     return table

@@ -20,7 +20,15 @@ import yaml
 from .cli import _kv
 from .overrides import check_override
 from .strategies import config_from_parameters, STRATEGIES
-from .sweep import format_table, Matrix, run_in_pool, run_on_ray, run_sweep, write_summary
+from .sweep import (
+    format_table,
+    Matrix,
+    ParamsMismatchError,
+    run_in_pool,
+    run_on_ray,
+    run_sweep,
+    write_summary,
+)
 from .tune import DEFAULT_SPACES, tune, TuneConfig
 
 EXIT_OK, EXIT_CONFIG = 0, 2
@@ -186,7 +194,12 @@ def sweep_main(args) -> int:
         detector_set=dict(args.detector_set),
     )
     out = Path(args.out)
-    run = run_sweep(matrix, out, jobs=args.jobs, ray_address=args.ray, progress=not args.quiet)
+    try:
+        run = run_sweep(matrix, out, jobs=args.jobs, ray_address=args.ray,
+                        progress=not args.quiet)
+    except ParamsMismatchError as exc:
+        print(f"tello-race sweep: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
     by = [b.strip() for b in args.by.split(",") if b.strip()] + sorted(axes)
     table = write_summary(out, run, by)
     print(format_table(table, by))

@@ -8,15 +8,13 @@ timeout). The best set is then raced on held-back seeds it never saw, beside the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import json
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
-from tello_common.paths import params_dir
-
-from .strategies import default_parameters, parameters_from_yaml
-from .sweep import Matrix, RaceSpec
+from .strategies import default_parameters
+from .sweep import Matrix, ParamsSnapshot, RaceSpec
 
 #: what `tello-race tune` searches by default: parameter -> (low, high), each a range that keeps
 #: the strategy's phases meaningful (e.g. a pivot still in front of the gate)
@@ -116,8 +114,15 @@ def tune(
     study = optuna.create_study(
         direction="minimize", sampler=optuna.samplers.TPESampler(seed=config.study_seed)
     )
+    # the parameter files read once: an edit while the study runs does not reach its trials
+    snapshot = ParamsSnapshot.read()
+    given = run_races
+
+    def run_races(specs: Sequence[RaceSpec]) -> Iterable[dict[str, Any]]:
+        return given([replace(s, params=snapshot) for s in specs])
+
     # the defaults first, so the search starts from what we fly
-    flown = {**default_parameters(), **parameters_from_yaml(params_dir() / "race_controller.yaml")}
+    flown = {**default_parameters(), **snapshot.controller}
     study.enqueue_trial({k: float(flown[k]) for k in space})
 
     def run_trial(trial: "optuna.Trial") -> float:
