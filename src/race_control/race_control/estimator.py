@@ -236,6 +236,11 @@ class PoseEstimator:
         """Estimated heading in `world`, CCW."""
         return float(self.x[YAW])
 
+    @property
+    def flow_bias_world_mps(self) -> np.ndarray:
+        """Estimated bias of the Tello's velocity (estimate minus truth), in `world` x, y."""
+        return rot2(self.x[YAW]) @ self.x[BF:BL + 1]
+
     # ----------------------------------------------------------------------- the model
     def velocity_world_mps(self, now_s: float | None = None) -> np.ndarray:
         """Return the true velocity as the filter believes it (telemetry - bias, or command)."""

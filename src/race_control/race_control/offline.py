@@ -40,6 +40,10 @@ class OfflineResult:
     realism_drawn: dict[str, Any] | None = None
     #: (t, x, y, z) of the strategy's pose estimate, when it has one (racing_line)
     estimate: list[tuple[float, float, float, float]] = field(default_factory=list)
+    #: (t, accepted, gate index) of every sighting the estimate judged (racing_line)
+    sightings: list[tuple[float, bool, int]] = field(default_factory=list)
+    #: (t, true bx, by, estimated bx, by): the Tello's flow bias in `world`, m/s (racing_line)
+    flow_bias: list[tuple[float, float, float, float, float]] = field(default_factory=list)
 
     @property
     def estimate_error_m(self) -> float | None:
@@ -188,7 +192,11 @@ def fly_offline(
                     pitch,
                     offset,
                 )
+        judged = getattr(s, "last_sighting", None)
         cmd = s.step(gate, world.t)
+        seen = getattr(s, "last_sighting", None)
+        if seen is not None and seen is not judged:
+            out.sightings.append((world.t, bool(seen.accepted), int(seen.gate_index)))
         if order is not None and order.update(s.gates_passed, f"{s.name}:{s.phase}"):
             expected, ahead = order.told
             detector.set_selection("expected_id", order.marker(expected), order.marker(ahead))
@@ -201,6 +209,8 @@ def fly_offline(
             est.predict(world.t)
             e = est.position_m
             out.estimate.append((world.t, float(e[0]), float(e[1]), float(e[2])))
+            b, eb = world.dynamics.velocity_bias_world, est.flow_bias_world_mps
+            out.flow_bias.append((world.t, float(b[0]), float(b[1]), float(eb[0]), float(eb[1])))
         out.events.extend(world.pop_events())
         if any(e["type"] in ("finished", "crash") for e in out.events):
             break
@@ -234,6 +244,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="realism field=v (YAML value)")
     p.add_argument("--detector-set", action="append", type=_kv, default=[],
                    help="DetectorConfig field=v (YAML value), as tello-race sweep's")
+    p.add_argument("--explain", action="store_true",
+                   help="after the result, a line per bar hit: the estimate's error along and "
+                   "across the gate, the time since the last accepted sighting, the flow bias "
+                   "(racing_line)")
     a = p.parse_args(argv)
     r = fly_offline(
         a.track,
@@ -264,6 +278,14 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
     )
+    if a.explain:
+        from tello_common.paths import resolve_param_path
+        from tello_common.track import load_track
+
+        from .explain import explain_collisions, format_collisions
+
+        reports = explain_collisions(r, load_track(resolve_param_path(a.track, "tracks")))
+        print(format_collisions(reports) if reports else "no collision")
     return 0
 
 
