@@ -481,24 +481,23 @@ def attribute(failed: list[dict], out: Path, jobs: int, timeout_s: float) -> lis
 
     Returns one row per failed race: which effects, switched off alone, let it pass every gate.
     """
-    from race_control.sweep import Matrix, run_in_pool, run_sweep
+    from race_control.sweep import RaceSpec, run_in_pool, run_sweep
 
     specs = {}
     for effect, settings in EFFECTS.items():
         for r in failed:
-            (spec,) = Matrix(
-                strategies=(r["strategy"],),
-                tracks=(_track_file(r["track"]),),
-                lightings=(r["lighting"],),
-                realisms=("real",),
-                seeds=(r["seed"],),
+            specs[(r["strategy"], r["track"], r["lighting"], r["seed"], effect)] = RaceSpec(
+                strategy=r["strategy"],
+                track=_track_file(r["track"]),
+                lighting=r["lighting"],
+                realism="real",
+                seed=int(r["seed"]),
                 timeout_s=timeout_s,
-                realism_set=settings,
-            ).races()
-            specs[(r["strategy"], r["track"], r["lighting"], r["seed"], effect)] = spec
+                realism_set=tuple(sorted(settings.items())),
+            )
     # one sweep over every (race, effect): the pool keeps every core busy
     run = run_sweep(
-        _Specs(list(specs.values())),
+        list(specs.values()),
         out,
         jobs=jobs,
         executor=lambda todo: run_in_pool(todo, jobs),
@@ -557,7 +556,7 @@ def ablate(
         for spec in matrix.races():
             specs.append(spec)
             arm_of[spec.key()] = arm
-    run = run_sweep(_Specs(specs), out, jobs=jobs)
+    run = run_sweep(specs, out, jobs=jobs)
     rows = []
     for arm in arms:
         for strategy in strategies:
@@ -601,16 +600,6 @@ def print_ablation(rows: list[dict]) -> None:
             )
             line += f"{r['gates_passed_pct']:>13} ({r['crashed']:>2}/{r['races']:<2})"
         print(line)
-
-
-class _Specs:
-    """A Matrix-like list of race specs (run_sweep needs only `races()`)."""
-
-    def __init__(self, specs: list) -> None:
-        self._specs = specs
-
-    def races(self) -> list:
-        return list(self._specs)
 
 
 def print_attribution(rows: list[dict]) -> None:

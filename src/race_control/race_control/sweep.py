@@ -314,20 +314,23 @@ class SweepRun:
 
 
 def run_sweep(
-    matrix: Matrix,
+    matrix: Matrix | Sequence[RaceSpec],
     out_dir: Path,
     jobs: int | None = None,
     ray_address: str | None = None,
     progress: bool = True,
     executor: Callable[..., Iterable[dict[str, Any]]] | None = None,
 ) -> SweepRun:
-    """Run every race of `matrix` not already in out_dir/races.jsonl; return all its rows.
+    """Run every race of `matrix` (or a list of races) not already in out_dir/races.jsonl.
+
+    Return all its rows.
 
     Raise ParamsMismatchError, before any race, when a row there was flown with other parameter
     files than the ones this sweep reads now.
     """
     params = ParamsSnapshot.read()
-    specs = [replace(s, params=params) for s in matrix.races()]
+    races = matrix.races() if isinstance(matrix, Matrix) else list(matrix)
+    specs = [replace(s, params=params) for s in races]
     path = out_dir / RESULTS_FILE
     done = load_results(path)
     other = sorted({r["params_sha"] for r in done.values()
