@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field, replace
+import hashlib
 import json
 import math
 import sys
@@ -24,6 +25,37 @@ from .estimate_error import median_error_m
 
 #: sim seconds the referee gets to see the last pass once the strategy is done (as race.py)
 DONE_GRACE_S = 1.0
+
+
+@dataclass(frozen=True)
+class ParamsSnapshot:
+    """The parameter files' values (flat name -> value, as the nodes'), read once.
+
+    A sweep reads them when it starts and hands them to every race, so an edit made while it
+    runs reaches none of them.
+    """
+
+    controller: Mapping[str, Any]
+    detector: Mapping[str, Any]
+
+    @classmethod
+    def read(cls) -> "ParamsSnapshot":
+        """Read params/race_controller.yaml and params/gate_detector.yaml now."""
+        from tello_common.paths import params_dir
+
+        from .strategies import parameters_from_yaml
+
+        return cls(
+            controller=parameters_from_yaml(params_dir() / "race_controller.yaml"),
+            detector=parameters_from_yaml(params_dir() / "gate_detector.yaml"),
+        )
+
+    @property
+    def sha(self) -> str:
+        """Return a short hash of both files' values."""
+        text = json.dumps({"controller": self.controller, "detector": self.detector},
+                          sort_keys=True, separators=(",", ":"), default=str)
+        return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
 @dataclass
@@ -106,28 +138,26 @@ def fly_offline(
     realism: str = "ideal",
     realism_set: Mapping[str, Any] | None = None,
     detector_params: Mapping[str, Any] | None = None,
-    controller_values: Mapping[str, Any] | None = None,
-    detector_values: Mapping[str, Any] | None = None,
+    files: ParamsSnapshot | None = None,
 ) -> OfflineResult:
     from gate_perception.config import config_for_track
     from gate_perception.detector import GateDetector
     from tello_common.calibration import load_calibration
     from tello_common.frames import quaternion_to_matrix
-    from tello_common.paths import default_camera_file, params_dir, resolve_param_path
+    from tello_common.paths import default_camera_file, resolve_param_path
     from tello_common.rc_mapping import twist_to_rc
     from tello_common.track import load_track
     from tello_sim.reality import preset, PRESETS, with_overrides
     from tello_sim.world import SimConfig, SimWorld
 
     from .estimator import telemetry_from_state
-    from .strategies import Course, make_strategy, observation_from_optical, parameters_from_yaml
+    from .strategies import Course, make_strategy, observation_from_optical
 
     if realism not in PRESETS:
         raise ValueError(f"realism {realism!r}: one of {', '.join(PRESETS)}")
     # the parameter files' values (a sweep reads them once and passes them), then `params`
-    values = dict(parameters_from_yaml(params_dir() / "race_controller.yaml")
-                  if controller_values is None else controller_values)
-    values.update(params or {})
+    files = files or ParamsSnapshot.read()
+    values = {**files.controller, **(params or {})}
     track_path = resolve_param_path(track_file, "tracks")
     track = load_track(track_path)
     calib = load_calibration(default_camera_file())
@@ -148,8 +178,7 @@ def fly_offline(
     # the node's parameter file and the runner's selection, as the graph starts gate_detector;
     # then --detector-set (DetectorConfig fields, some not node parameters)
     config = config_for_track(track_path, {
-        **(parameters_from_yaml(params_dir() / "gate_detector.yaml")
-           if detector_values is None else detector_values),
+        **files.detector,
         **({"selection": "expected_id", "expected_id": ids[0]} if ids else {}),
     })
     config = replace(config, **dict(detector_params or {}))

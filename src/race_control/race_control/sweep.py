@@ -29,39 +29,14 @@ import sys
 import time
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
+from .offline import ParamsSnapshot
+
 RESULTS_FILE = "races.jsonl"
 SUMMARY_FILE = "summary.json"
 
 
 class ParamsMismatchError(ValueError):
     """A sweep would resume into rows flown with other parameter files."""
-
-
-@dataclass(frozen=True)
-class ParamsSnapshot:
-    """The parameter files' values, read once per sweep (flat name -> value, as the nodes')."""
-
-    controller: Mapping[str, Any]
-    detector: Mapping[str, Any]
-
-    @classmethod
-    def read(cls) -> "ParamsSnapshot":
-        """Read params/race_controller.yaml and params/gate_detector.yaml now."""
-        from tello_common.paths import params_dir
-
-        from .strategies import parameters_from_yaml
-
-        return cls(
-            controller=parameters_from_yaml(params_dir() / "race_controller.yaml"),
-            detector=parameters_from_yaml(params_dir() / "gate_detector.yaml"),
-        )
-
-    @property
-    def sha(self) -> str:
-        """Return a short hash of both files' values."""
-        text = json.dumps({"controller": self.controller, "detector": self.detector},
-                          sort_keys=True, separators=(",", ":"), default=str)
-        return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
 @dataclass(frozen=True)
@@ -175,8 +150,7 @@ def run_race(spec: RaceSpec) -> dict[str, Any]:
             realism=spec.realism,
             realism_set=dict(spec.realism_set),
             detector_params=dict(spec.detector_set),
-            controller_values=params.controller,
-            detector_values=params.detector,
+            files=params,
         )
     except Exception as exc:  # noqa: BLE001 - a bad race must not end the sweep; its row says why
         row.update(

@@ -13,8 +13,9 @@ import json
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+from .offline import ParamsSnapshot
 from .strategies import default_parameters
-from .sweep import Matrix, ParamsSnapshot, RaceSpec
+from .sweep import Matrix, RaceSpec
 
 #: what `tello-race tune` searches by default: parameter -> (low, high), each a range that keeps
 #: the strategy's phases meaningful (e.g. a pivot still in front of the gate)
