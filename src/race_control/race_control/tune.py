@@ -117,10 +117,9 @@ def tune(
     )
     # the parameter files read once: an edit while the study runs does not reach its trials
     snapshot = ParamsSnapshot.read()
-    given = run_races
 
-    def run_races(specs: Sequence[RaceSpec]) -> Iterable[dict[str, Any]]:
-        return given([replace(s, params=snapshot) for s in specs])
+    def run_on_snapshot(specs: Sequence[RaceSpec]) -> Iterable[dict[str, Any]]:
+        return run_races([replace(s, params=snapshot) for s in specs])
 
     # the defaults first, so the search starts from what we fly
     flown = {**default_parameters(), **snapshot.controller}
@@ -128,7 +127,7 @@ def tune(
 
     def run_trial(trial: "optuna.Trial") -> float:
         params = {k: trial.suggest_float(k, lo, hi) for k, (lo, hi) in space.items()}
-        rows = list(run_races(config.matrix(config.seeds, params).races()))
+        rows = list(run_on_snapshot(config.matrix(config.seeds, params).races()))
         value = objective(rows, config.timeout_s)
         record = {
             "trial": trial.number,
@@ -149,7 +148,7 @@ def tune(
     study.optimize(run_trial, n_trials=config.trials)
     best = dict(study.best_params)
     write_params_yaml(out_dir / "best_params.yaml", {**flown, **best}, config, study.best_value)
-    holdout = compare_on_holdout(config, run_races, {k: flown[k] for k in space}, best)
+    holdout = compare_on_holdout(config, run_on_snapshot, {k: flown[k] for k in space}, best)
     (out_dir / "holdout.json").write_text(json.dumps(holdout, indent=2) + "\n")
     return holdout
 
