@@ -18,6 +18,8 @@ from pathlib import Path
 import statistics
 import sys
 
+from race_control.sweep_cli import parse_seeds
+
 TRACKS = ("three_gates.yaml", "slalom.yaml", "yawed.yaml")
 
 
@@ -67,15 +69,14 @@ def summary(rows: list[dict], lighting: str) -> dict:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--strategy", default="racing_line")
-    p.add_argument("--seeds", default="1-10", help="FIRST-LAST")
+    p.add_argument("--seeds", type=parse_seeds, default="1-10",
+                   help="as tello-race sweep's: 1-10, 1,3,5")
     p.add_argument("--lighting", nargs="+", default=["artificial", "daylight"])
     p.add_argument("--track", nargs="+", default=list(TRACKS))
     p.add_argument("--jobs", type=int, default=None)
     p.add_argument("--out", default="out/bench/bar_hits.json")
     a = p.parse_args(argv)
-    first, _, last = a.seeds.partition("-")
-    seeds = range(int(first), int(last or first) + 1)
-    jobs = [(a.strategy, t, li, s) for li in a.lighting for t in a.track for s in seeds]
+    jobs = [(a.strategy, t, li, s) for li in a.lighting for t in a.track for s in a.seeds]
     ctx = multiprocessing.get_context("forkserver")
     with ctx.Pool(a.jobs) as pool:
         rows = pool.map(fly, jobs)

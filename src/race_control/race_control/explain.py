@@ -41,12 +41,15 @@ class CollisionReport:
     learned_bias_right_mps: float
 
 
-def _at(rows: Sequence[Sequence[float]], t: float) -> np.ndarray | None:
-    """Return the row of `rows` (time first) at or just after t, or None when empty."""
-    if not rows:
-        return None
+def _index(rows: Sequence[Sequence[float]], t: float) -> int:
+    """Return the index of the row of `rows` (time first, not empty) at or just after t."""
     times = np.fromiter((r[0] for r in rows), float, len(rows))
-    return np.asarray(rows[min(int(np.searchsorted(times, t)), len(rows) - 1)], float)
+    return min(int(np.searchsorted(times, t)), len(rows) - 1)
+
+
+def _at(rows: Sequence[Sequence[float]], t: float) -> np.ndarray | None:
+    """Return the row of `rows` at or just after t, or None when empty."""
+    return np.asarray(rows[_index(rows, t)], float) if rows else None
 
 
 def explain_collisions(result, track) -> list[CollisionReport]:
@@ -57,14 +60,12 @@ def explain_collisions(result, track) -> list[CollisionReport]:
             continue
         t = float(event["t"])
         gate = track.gates[int(event["gate"])]
-        normal = np.array([math.cos(gate.yaw_rad), math.sin(gate.yaw_rad)])
-        right = np.array([math.sin(gate.yaw_rad), -math.cos(gate.yaw_rad)])
-        truth = _at(result.trajectory, t)
+        normal, right = gate.normal[:2], gate.right[:2]
+        i = _index(result.trajectory, t)
+        truth = np.asarray(result.trajectory[i], float)
         est = _at(result.estimate, t)
         error = (est[1:3] - truth[1:3]) if est is not None else np.full(2, math.nan)
-        times = [row[0] for row in result.trajectory]
-        i = min(int(np.searchsorted(times, t)), len(times) - 1)
-        j = max(0, i - 10)
+        j = max(0, i - 10)  # the speed over the last third of a second (30 Hz)
         dt = result.trajectory[i][0] - result.trajectory[j][0]
         step = np.subtract(result.trajectory[i][1:3], result.trajectory[j][1:3])
         speed = float(np.linalg.norm(step) / dt) if dt > 0 else 0.0
