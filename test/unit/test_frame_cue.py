@@ -195,3 +195,35 @@ def test_after_a_pass_the_gate_beyond_is_not_taken_for_the_next(late_frames):
             assert min(errs) < 0.25, f"frame {k}: the chosen gate is {min(errs):.2f} m off"
     assert 2 not in chosen_after, f"gate 2 handed to the strategy: {chosen_after}"
     assert chosen_after and set(chosen_after) == {1}, "gate 1 is found in the turn"
+
+
+def test_a_nearer_opening_takes_the_id_a_farther_one_was_told_first():
+    """A track without markers, the start of the race: gate 0 ahead, gates 1 and 2 behind it.
+
+    Gate 1 (4 m) and gate 2 (6 m) are nearly in line from the start, so the frame cue finds
+    one or the other. Gate 2 was found first and, as the first opening beyond gate 0, told
+    gate 1; when the real gate 1 came into view 2 m nearer it was told gate 2 ("gate 1 was seen
+    elsewhere just now") and kept that id by continuity through the pass of gate 0, so after
+    it drone_frame had no gate 1 and turned for 18 s (offline seed 5), or over the graph found
+    gate 0 from behind and flew it the wrong way as gate 1. What a user cares about: every id
+    the detector reports is that gate's (its pose nearer that gate's truth than any other's)
+    once both have been seen. The poses are those of drone_frame's approach in that race.
+    """
+    track = load_track(params_dir() / "tracks" / MARKERLESS)
+    renderer = CameraRenderer(track, CAL, lighting="daylight", seed=3)
+    det = _detector(MARKERLESS, lookahead_id=1)
+    start, end = np.array([0.0, 0.005, 0.90]), np.array([0.35, 0.03, 0.97])
+    wrong: list[str] = []
+    ids_seen: set[int] = set()
+    for k in range(60):
+        pos = start + (end - start) * k / 59
+        yaw = math.radians(min(6.4, 0.16 * k))
+        result = det.detect(renderer.render(pos, yaw, velocity_world=np.array([0.4, 0.0, 0.0])))
+        truths = [gate_pose_in_optical(g, pos, yaw)[0] for g in track.gates]
+        for g in result.gates:
+            ids_seen.add(g.marker_id)
+            errs = [float(np.linalg.norm(g.position_m - t)) for t in truths]
+            if int(np.argmin(errs)) != g.marker_id and 1 in ids_seen and 2 in ids_seen:
+                wrong.append(f"frame {k}: id {g.marker_id} is gate {int(np.argmin(errs))}")
+    assert {0, 1, 2} <= ids_seen, ids_seen
+    assert not wrong, wrong

@@ -902,7 +902,8 @@ class GateDetector:
                 (
                     i for i in ids
                     if i >= floor and i not in taken
-                    and (i in continued or (i not in recent and self._reachable(i, f)))
+                    and (i in continued or (i not in recent and self._reachable(i, f))
+                         or (i in recent and i not in continued and self._seen_beyond(i, f)))
                 ),
                 None,
             )
@@ -927,6 +928,17 @@ class GateDetector:
         now_m = float(np.linalg.norm(f.position_m))
         # the openings' ranges are good to ~2 % (bench_frame_cue.py): 5 % and 0.1 m spare
         return abs(now_m - float(np.linalg.norm(position))) <= flown_m + 0.1 + 0.05 * now_m
+
+    def _seen_beyond(self, gate_id: int, f: GateDetection) -> bool:
+        """Tell whether gate `gate_id` was last seen farther than opening `f` could have been.
+
+        Along the range the ids rise, so the farther opening told `gate_id` was a later gate
+        (the nearer one hidden then: two gates nearly in line), and `f` takes the id.
+        """
+        position, frame_no, _ = self._last_seen[gate_id]
+        flown_m = self.config.frame_max_speed_mps * (self._frame_no - frame_no) / 30.0
+        now_m = float(np.linalg.norm(f.position_m))
+        return float(np.linalg.norm(position)) - now_m > flown_m + 0.1 + 0.05 * now_m
 
     def _gate_from_opening(
         self, corners_px: np.ndarray, frame: FrameGeometry
