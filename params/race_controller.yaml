@@ -229,8 +229,13 @@
     racing_line.velocity_noise_mps: 0.03
     # filter: velocity noise of the prediction on the command (no telemetry)
     racing_line.command_velocity_noise_mps: 0.25
-    # filter: yaw-rate noise
+    # filter: yaw-rate noise, white (on top of the gyro bias)
     racing_line.yaw_rate_noise_radps: 0.03
+    # filter: stationary std of the telemetry yaw rate's bias (the sim draws 0.3 deg/s); 0: no
+    # such state
+    racing_line.gyro_bias_sigma_radps: 0.0
+    # filter: correlation time of that bias (the sim draws 10 s)
+    racing_line.gyro_bias_correlation_s: 10.0
     # filter: stationary std of the optical-flow bias
     racing_line.bias_sigma_mps: 0.08
     # filter: correlation time of that bias (the sim draws 2 s; longer learns it better)

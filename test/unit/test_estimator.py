@@ -139,3 +139,45 @@ def test_a_bad_config_names_the_field():
         PoseEstimator(EstimatorConfig(gate_chi2=0.0))
     with pytest.raises(ValueError, match="latency"):
         PoseEstimator(EstimatorConfig(latency_s=2.0))
+
+
+def test_learns_the_gyro_bias_and_keeps_the_heading_through_a_blind_stretch():
+    """The telemetry yaw drifts at 0.5 deg/s (the Tello's gyro); two gates are seen for 10 s.
+
+    With the gyro bias as a state the filter learns it from the sightings and holds the
+    heading when they stop: what a far gate's sighting needs to place the drone across the
+    gate in front of it (1 deg is 3.5 cm at 2 m). Without it the heading follows the drift.
+    """
+    bias_radps = math.radians(0.5)
+
+    def heading_error_deg(config: EstimatorConfig) -> tuple[float, float]:
+        est = PoseEstimator(config)
+        est.reset(0.0, [0.0, 0.0, 1.0], 0.0)
+        rng = np.random.default_rng(1)
+        t, dt, seen_until = 0.0, 0.1, 10.0
+        position = np.array([0.0, 0.0, 1.0])
+        while t < 13.0 - 1e-9:
+            t += dt
+            est.on_telemetry(Telemetry(t, np.zeros(3), bias_radps * t, height_m=1.0))
+            if t <= seen_until:
+                for gate in GATES:
+                    est.on_gate(sighting(gate, position, 0.0, t, 0.005, rng), GATES)
+            est.predict(t)
+        return math.degrees(abs(wrap(est.yaw_rad))), float(est.x[6])
+
+    with_state, learned = heading_error_deg(EstimatorConfig(
+        yaw_rate_noise_radps=0.005, gyro_bias_sigma_radps=0.01, gyro_bias_correlation_s=60.0,
+        latency_s=0.05, latency_min_s=0.05))
+    without, _ = heading_error_deg(EstimatorConfig(
+        yaw_rate_noise_radps=0.005, latency_s=0.05, latency_min_s=0.05))
+    assert learned == pytest.approx(bias_radps, rel=0.3)
+    assert with_state < 0.5, f"{with_state:.2f} deg after 3 s blind"
+    assert without > 1.0, f"{without:.2f} deg: the test cannot tell"
+
+
+def test_without_the_gyro_state_the_filter_is_the_six_state_one():
+    """gyro_bias_sigma_radps 0 (the default) keeps the bias at 0: the same estimate as before."""
+    est = PoseEstimator()
+    errors, _ = fly(est, seconds=3.0)
+    assert est.x[6] == 0.0 and est.P[6, 6] == 0.0
+    assert errors[-1][1] < 0.1

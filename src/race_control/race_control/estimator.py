@@ -1,10 +1,15 @@
 """Where the drone is in the track frame, between and at gate sightings (pure: NumPy, no rclpy).
 
-An extended Kalman filter on the state [x, y, z, yaw, bias_forward, bias_left]:
+An extended Kalman filter on the state [x, y, z, yaw, bias_forward, bias_left, bias_yaw_rate]:
 - position (m) and heading (rad, CCW) in the track frame `world`;
 - the bias of the Tello's own velocity estimate (optical flow, m/s, body axes), defined as the
   estimate minus the truth. The Tello holds its *estimate* at the command, so the telemetry
-  velocity cannot show the bias; only a gate sighting can, and the filter learns it from them.
+  velocity cannot show the bias; only a gate sighting can, and the filter learns it from them;
+- the bias of the Tello's yaw rate (its gyro, rad/s, telemetry minus truth). The heading is
+  what lets a sighting of a far gate place the drone across the gate it is about to fly
+  through (1 deg is 3.5 cm at 2 m): between the gate sightings it follows the telemetry yaw,
+  which drifts only by the gyro's slowly wandering bias, so the heading's own noise is small
+  and the bias is a state the sightings learn.
 
 Inputs:
 - `predict(now_s)`: dead reckoning on the newest telemetry velocity (minus the bias) and the
@@ -48,8 +53,8 @@ if TYPE_CHECKING:   # no import at run time: the strategies import this module
 
 _ZERO = np.zeros(4)
 
-X, Y, Z, YAW, BF, BL = range(6)
-N_STATE = 6
+X, Y, Z, YAW, BF, BL, BG = range(7)
+N_STATE = 7
 
 
 def wrap(angle: float) -> float:
@@ -98,7 +103,13 @@ class EstimatorConfig:
     command_velocity_noise_mps: float = param(
         0.25, "filter: velocity noise of the prediction on the command (no telemetry)",
         (0.0, 5.0))
-    yaw_rate_noise_radps: float = param(0.03, "filter: yaw-rate noise", (0.0, 5.0))
+    yaw_rate_noise_radps: float = param(
+        0.03, "filter: yaw-rate noise, white (on top of the gyro bias)", (0.0, 5.0))
+    gyro_bias_sigma_radps: float = param(
+        0.0, "filter: stationary std of the telemetry yaw rate's bias (the sim draws 0.3 "
+        "deg/s); 0: no such state", (0.0, 1.0))
+    gyro_bias_correlation_s: float = param(
+        10.0, "filter: correlation time of that bias (the sim draws 10 s)", (0.0, 600.0))
     bias_sigma_mps: float = param(0.08, "filter: stationary std of the optical-flow bias",
                                   (0.0, 1.0))
     bias_correlation_s: float = param(
@@ -144,12 +155,14 @@ class EstimatorConfig:
         """Raise ValueError naming the first bad field."""
         for name in ("initial_position_sigma_m", "initial_yaw_sigma_rad", "velocity_noise_mps",
                      "command_velocity_noise_mps", "yaw_rate_noise_radps", "bias_sigma_mps",
-                     "bias_correlation_s", "height_noise_m", "gate_position_noise_m",
+                     "bias_correlation_s", "gyro_bias_correlation_s", "height_noise_m",
+                     "gate_position_noise_m",
                      "gate_yaw_noise_rad", "gate_chi2", "telemetry_timeout_s", "history_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
-        for name in ("initial_bias_sigma_mps", "gate_position_noise_per_m",
+        for name in ("initial_bias_sigma_mps", "gyro_bias_sigma_radps",
+                     "gate_position_noise_per_m",
                      "gate_lateral_noise_per_m",
                      "gate_height_noise_per_m", "gate_yaw_noise_per_m", "rc_gain_delay_s"):
             value = getattr(self, name)
@@ -204,9 +217,10 @@ class PoseEstimator:
     def reset(self, t: float, position_m: Sequence[float], yaw_rad: float) -> None:
         """Start from a known pose (the track's start, or where a first sighting placed us)."""
         c = self.config
-        self.x = np.array([*np.asarray(position_m, float)[:3], wrap(yaw_rad), 0.0, 0.0])
+        self.x = np.array([*np.asarray(position_m, float)[:3], wrap(yaw_rad), 0.0, 0.0, 0.0])
+        # a zero variance keeps the gyro bias at 0 for good (gyro_bias_sigma_radps 0: off)
         self.P = np.diag([c.initial_position_sigma_m ** 2] * 3 + [c.initial_yaw_sigma_rad ** 2]
-                         + [c.initial_bias_sigma_mps ** 2] * 2)
+                         + [c.initial_bias_sigma_mps ** 2] * 2 + [c.gyro_bias_sigma_radps ** 2])
         self.t = t
         self._history.clear()
         self._history.append((t, self.x.copy()))
@@ -268,7 +282,7 @@ class PoseEstimator:
         if fresh:
             vb = tel.velocity_body_mps[:2] - self.x[BF:BL + 1]
             vz = float(tel.velocity_body_mps[2])
-            yaw_rate = self._yaw_rate
+            yaw_rate = self._yaw_rate - self.x[BG]
             v_noise = c.velocity_noise_mps
         else:
             cmd = self._command_at(now_s)
@@ -283,15 +297,21 @@ class PoseEstimator:
         self.x[YAW] = wrap(yaw + yaw_rate * dt)
         decay = math.exp(-dt / c.bias_correlation_s)
         self.x[BF:BL + 1] *= decay
+        gyro_decay = math.exp(-dt / c.gyro_bias_correlation_s)
+        self.x[BG] *= gyro_decay
         f_jac = np.eye(N_STATE)
         f_jac[:2, YAW] = dr @ vb * dt
         f_jac[:2, BF:BL + 1] = -r * dt
         f_jac[BF, BF] = f_jac[BL, BL] = decay
+        f_jac[BG, BG] = gyro_decay
+        if fresh:
+            f_jac[YAW, BG] = -dt
         q_noise = np.zeros((N_STATE, N_STATE))
         q_noise[X, X] = q_noise[Y, Y] = (v_noise ** 2) * dt
         q_noise[Z, Z] = (v_noise ** 2) * dt
         q_noise[YAW, YAW] = (c.yaw_rate_noise_radps ** 2) * dt
         q_noise[BF, BF] = q_noise[BL, BL] = c.bias_sigma_mps ** 2 * (1.0 - decay * decay)
+        q_noise[BG, BG] = c.gyro_bias_sigma_radps ** 2 * (1.0 - gyro_decay * gyro_decay)
         self.P = f_jac @ self.P @ f_jac.T + q_noise
         self.t = now_s
         self._history.append((now_s, self.x.copy()))

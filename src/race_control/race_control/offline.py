@@ -76,6 +76,9 @@ class OfflineResult:
     sightings: list[tuple[float, bool, int]] = field(default_factory=list)
     #: (t, true bx, by, estimated bx, by): the Tello's flow bias in `world`, m/s (racing_line)
     flow_bias: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    #: (t, true yaw, estimated yaw), rad in `world` (racing_line): the heading a far sighting
+    #: needs to place the drone across a gate
+    heading: list[tuple[float, float, float]] = field(default_factory=list)
 
     @property
     def estimate_error_m(self) -> float | None:
@@ -240,6 +243,7 @@ def fly_offline(
             out.estimate.append((world.t, float(e[0]), float(e[1]), float(e[2])))
             b, eb = world.dynamics.velocity_bias_world, est.flow_bias_world_mps
             out.flow_bias.append((world.t, float(b[0]), float(b[1]), float(eb[0]), float(eb[1])))
+            out.heading.append((world.t, float(world.state.yaw_rad), est.yaw_rad))
         out.events.extend(world.pop_events())
         if any(e["type"] in ("finished", "crash") for e in out.events):
             break
