@@ -79,6 +79,10 @@ class OfflineResult:
     #: (t, true yaw, estimated yaw), rad in `world` (racing_line): the heading a far sighting
     #: needs to place the drone across a gate
     heading: list[tuple[float, float, float]] = field(default_factory=list)
+    #: (observation, true position (3,), true yaw, true pitch, roll) per gate handed to the
+    #: strategy, the truth of the frame's capture instant (bench_sightings.py)
+    observations: list[tuple[Any, np.ndarray, float, float, float]] = field(
+        default_factory=list)
 
     @property
     def estimate_error_m(self) -> float | None:
@@ -142,6 +146,7 @@ def fly_offline(
     realism_set: Mapping[str, Any] | None = None,
     detector_params: Mapping[str, Any] | None = None,
     files: ParamsSnapshot | None = None,
+    record_observations: bool = False,
 ) -> OfflineResult:
     from gate_perception.config import config_for_track
     from gate_perception.detector import GateDetector
@@ -224,6 +229,9 @@ def fly_offline(
                     pitch,
                     offset,
                 )
+                if record_observations:
+                    out.observations.append((gate, np.array(frame.pose[0], float),
+                                             float(frame.pose[1]), *map(float, frame.attitude)))
         judged = getattr(s, "last_sighting", None)
         cmd = s.step(gate, world.t)
         seen = getattr(s, "last_sighting", None)
