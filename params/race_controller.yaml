@@ -259,6 +259,9 @@
     racing_line.gate_chi2: 16.0
     # video latency to start from (camera capture -> sighting)
     racing_line.latency_s: 0.25
+    # sighting: std of the latency about latency_s (the Tello's 0.15-0.35 s: 0.06). What the
+    # drone moved and turned in that time is noise on the sighting; 0: none
+    racing_line.latency_sigma_s: 0.0
     # latency search: the smallest it tries
     racing_line.latency_min_s: 0.05
     # latency search: the largest it tries

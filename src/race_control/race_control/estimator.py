@@ -135,6 +135,10 @@ class EstimatorConfig:
         "~0.3 % of good sightings)", (0.0, 1000.0))
     latency_s: float = param(0.25, "video latency to start from (camera capture -> sighting)",
                              (0.0, 2.0))
+    latency_sigma_s: float = param(
+        0.0, "sighting: std of the latency about latency_s (the Tello's 0.15-0.35 s: 0.06). "
+        "What the drone moved and turned in that time is noise on the sighting; 0: none",
+        (0.0, 1.0))
     latency_min_s: float = param(0.05, "latency search: the smallest it tries", (0.0, 2.0))
     latency_max_s: float = param(0.5, "latency search: the largest it tries", (0.0, 2.0))
     latency_step_s: float = param(0.025, "latency search: its step", (0.0, 1.0))
@@ -161,7 +165,7 @@ class EstimatorConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
-        for name in ("initial_bias_sigma_mps", "gyro_bias_sigma_radps",
+        for name in ("initial_bias_sigma_mps", "gyro_bias_sigma_radps", "latency_sigma_s",
                      "gate_position_noise_per_m",
                      "gate_lateral_noise_per_m",
                      "gate_height_noise_per_m", "gate_yaw_noise_per_m", "rc_gain_delay_s"):
@@ -419,6 +423,24 @@ class PoseEstimator:
         r_noise[:2, :2] = horizontal
         return r_noise
 
+    def _latency_noise(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """Return the sighting's noise from the latency's spread (latency_sigma_s).
+
+        A capture latency_sigma_s earlier or later sees the gate where the drone's motion and
+        turn in that time put it: d(sighting)/dt, times the spread, as a covariance. In a
+        turn at 20 deg/s that is 1.2 deg of bearing; at 0.8 m/s, 5 cm along the flight.
+        """
+        sigma = self.config.latency_sigma_s
+        if sigma <= 0.0:
+            return np.zeros((4, 4))
+        v = self.velocity_world_mps(self.t)
+        c, s = math.cos(x[YAW]), math.sin(x[YAW])
+        vb = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
+        w = self._yaw_rate - x[BG]
+        # the body-frame sighting b = R(yaw)^T (gate - p): db/dt = -w S b - R^T v
+        rate = np.array([w * h[1] - vb[0], -w * h[0] - vb[1], -v[2], -w])
+        return sigma * sigma * np.outer(rate, rate)
+
     @staticmethod
     def _measurement(obs: GateObservation, tel: Telemetry | None) -> np.ndarray:
         """Return the sighting as [body x, body y, z, relative yaw], levelled.
@@ -448,18 +470,19 @@ class PoseEstimator:
         z = self._measurement(obs, self._telemetry)
         r_noise = self._sighting_noise(obs)
         x_then = self._state_at(obs.stamp_s - self.latency_s)
-        best = (math.inf, -1, None, None, None)
+        best = (math.inf, -1, None, None, None, None)
         for i, gate in enumerate(gates):
             h, h_jac = self._sighting_model(x_then, gate)
             y = z - h
             y[3] = wrap(y[3])
-            s_innov = h_jac @ self.P @ h_jac.T + r_noise
+            r_gate = r_noise + self._latency_noise(x_then, h)
+            s_innov = h_jac @ self.P @ h_jac.T + r_gate
             d2 = float(y @ np.linalg.solve(s_innov, y))
             if prefer is not None and i == prefer:
                 d2 *= 0.5
             if d2 < best[0]:
-                best = (d2, i, y, h_jac, s_innov)
-        d2, index, y, h_jac, s_innov = best
+                best = (d2, i, y, h_jac, s_innov, r_gate)
+        d2, index, y, h_jac, s_innov, r_gate = best
         if d2 > self.config.gate_chi2:
             self.rejected += 1
             return SightingResult(False, index, d2)
@@ -467,7 +490,7 @@ class PoseEstimator:
                 np.linalg.norm(self.velocity_world_mps(self.t)[:2])) > 0.25:
             self._learn_latency(z, gates[index], r_noise)   # at a hover every latency fits
         before = self.x[:2].copy()
-        dx = self._update(y, h_jac, r_noise, s_innov)
+        dx = self._update(y, h_jac, r_gate, s_innov)
         # the history after the capture instant moves with the correction
         t_then = obs.stamp_s - self.latency_s
         for when, x in self._history:
