@@ -181,3 +181,37 @@ def test_without_the_gyro_state_the_filter_is_the_six_state_one():
     errors, _ = fly(est, seconds=3.0)
     assert est.x[6] == 0.0 and est.P[6, 6] == 0.0
     assert errors[-1][1] < 0.1
+
+
+def test_the_latency_spread_explains_a_sighting_taken_in_a_turn():
+    """Turning at 20 deg/s, a frame 0.06 s older than latency_s says: bearing 1.2 deg off.
+
+    With latency_sigma_s that is within the sighting's noise (its Mahalanobis distance is
+    about 1, and the update moves the position less); without it, the filter takes the
+    latency's error for a position error.
+    """
+    rate = math.radians(20.0)
+
+    def sight(config: EstimatorConfig) -> tuple[float, float]:
+        est = PoseEstimator(config)
+        est.reset(0.0, [0.0, 0.0, 1.0], 0.0)
+        est.P[:4, :4] = np.diag([0.01 ** 2] * 3 + [math.radians(0.2) ** 2])
+        for k in range(21):                    # 2 s of telemetry: the turn is known
+            t = 0.1 * k
+            est.on_telemetry(Telemetry(t, np.zeros(3), rate * t, height_m=1.0))
+        captured = 2.0 - config.latency_s - 0.06
+        obs = sighting(GATES[0], [0.0, 0.0, 1.0], rate * captured, 2.0)
+        before = est.position_m.copy()
+        result = est.on_gate(obs, GATES[:1])
+        return result.mahalanobis2, float(np.linalg.norm(est.position_m - before))
+
+    # a bearing as good as bench_sightings.py measures it (0.2-0.3 deg), a pose the filter
+    # knows to a centimetre and a degree: the latency is what is left
+    tight = {"gate_position_noise_m": 0.005, "gate_lateral_noise_per_m": 0.004,
+             "yaw_rate_noise_radps": 0.002, "velocity_noise_mps": 0.005,
+             "initial_bias_sigma_mps": 0.001, "bias_sigma_mps": 0.001}
+    d2_spread, moved_spread = sight(EstimatorConfig(latency_sigma_s=0.06, **tight))
+    d2_fixed, moved_fixed = sight(EstimatorConfig(**tight))
+    assert d2_fixed > 4.0 * d2_spread, (d2_fixed, d2_spread)
+    assert d2_spread < 3.0
+    assert moved_spread < 0.5 * moved_fixed, (moved_spread, moved_fixed)
