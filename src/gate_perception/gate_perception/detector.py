@@ -903,7 +903,7 @@ class GateDetector:
                     i for i in ids
                     if i >= floor and i not in taken
                     and (i in continued or (i not in recent and self._reachable(i, f))
-                         or (i in recent and i not in continued and self._seen_beyond(i, f)))
+                         or (i in recent and self._seen_beyond(i, f)))
                 ),
                 None,
             )
@@ -920,14 +920,10 @@ class GateDetector:
         range by the distance flown (at most frame_max_speed_mps, 30 frames a second). A gate
         never seen is reachable.
         """
-        last = self._last_seen.get(gate_id)
-        if last is None:
+        if gate_id not in self._last_seen:
             return True
-        position, frame_no, _ = last
-        flown_m = self.config.frame_max_speed_mps * (self._frame_no - frame_no) / 30.0
-        now_m = float(np.linalg.norm(f.position_m))
-        # the openings' ranges are good to ~2 % (bench_frame_cue.py): 5 % and 0.1 m spare
-        return abs(now_m - float(np.linalg.norm(position))) <= flown_m + 0.1 + 0.05 * now_m
+        closer_m, reach_m = self._range_since_seen(gate_id, f)
+        return abs(closer_m) <= reach_m
 
     def _seen_beyond(self, gate_id: int, f: GateDetection) -> bool:
         """Tell whether gate `gate_id` was last seen farther than opening `f` could have been.
@@ -935,10 +931,16 @@ class GateDetector:
         Along the range the ids rise, so the farther opening told `gate_id` was a later gate
         (the nearer one hidden then: two gates nearly in line), and `f` takes the id.
         """
+        closer_m, reach_m = self._range_since_seen(gate_id, f)
+        return closer_m > reach_m
+
+    def _range_since_seen(self, gate_id: int, f: GateDetection) -> tuple[float, float]:
+        """Return (how much nearer `f` is than gate `gate_id` last was, the most it could be)."""
         position, frame_no, _ = self._last_seen[gate_id]
         flown_m = self.config.frame_max_speed_mps * (self._frame_no - frame_no) / 30.0
         now_m = float(np.linalg.norm(f.position_m))
-        return float(np.linalg.norm(position)) - now_m > flown_m + 0.1 + 0.05 * now_m
+        # the openings' ranges are good to ~2 % (bench_frame_cue.py): 5 % and 0.1 m spare
+        return float(np.linalg.norm(position)) - now_m, flown_m + 0.1 + 0.05 * now_m
 
     def _gate_from_opening(
         self, corners_px: np.ndarray, frame: FrameGeometry

@@ -423,22 +423,19 @@ class PoseEstimator:
         r_noise[:2, :2] = horizontal
         return r_noise
 
-    def _latency_noise(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
+    def _latency_noise(self, x: np.ndarray, h: np.ndarray, v_world: np.ndarray) -> np.ndarray:
         """Return the sighting's noise from the latency's spread (latency_sigma_s).
 
-        A capture latency_sigma_s earlier or later sees the gate where the drone's motion and
-        turn in that time put it: d(sighting)/dt, times the spread, as a covariance. In a
-        turn at 20 deg/s that is 1.2 deg of bearing; at 0.8 m/s, 5 cm along the flight.
+        A capture latency_sigma_s earlier or later sees the gate where the drone's motion
+        (`v_world`) and turn in that time put it: d(sighting)/dt, times the spread, as a
+        covariance. In a turn at 20 deg/s that is 1.2 deg of bearing; at 0.8 m/s, 5 cm along
+        the flight.
         """
         sigma = self.config.latency_sigma_s
-        if sigma <= 0.0:
-            return np.zeros((4, 4))
-        v = self.velocity_world_mps(self.t)
-        c, s = math.cos(x[YAW]), math.sin(x[YAW])
-        vb = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
+        vb = rot2(x[YAW]).T @ v_world[:2]
         w = self._yaw_rate - x[BG]
         # the body-frame sighting b = R(yaw)^T (gate - p): db/dt = -w S b - R^T v
-        rate = np.array([w * h[1] - vb[0], -w * h[0] - vb[1], -v[2], -w])
+        rate = np.array([w * h[1] - vb[0], -w * h[0] - vb[1], -v_world[2], -w])
         return sigma * sigma * np.outer(rate, rate)
 
     @staticmethod
@@ -470,12 +467,15 @@ class PoseEstimator:
         z = self._measurement(obs, self._telemetry)
         r_noise = self._sighting_noise(obs)
         x_then = self._state_at(obs.stamp_s - self.latency_s)
+        # the velocity is the same for every candidate gate
+        v_world = self.velocity_world_mps(self.t) if self.config.latency_sigma_s > 0.0 else None
         best = (math.inf, -1, None, None, None, None)
         for i, gate in enumerate(gates):
             h, h_jac = self._sighting_model(x_then, gate)
             y = z - h
             y[3] = wrap(y[3])
-            r_gate = r_noise + self._latency_noise(x_then, h)
+            r_gate = r_noise if v_world is None else (
+                r_noise + self._latency_noise(x_then, h, v_world))
             s_innov = h_jac @ self.P @ h_jac.T + r_gate
             d2 = float(y @ np.linalg.solve(s_innov, y))
             if prefer is not None and i == prefer:
