@@ -13,14 +13,11 @@ from __future__ import annotations
 import argparse
 from dataclasses import asdict
 import json
-import multiprocessing
 from pathlib import Path
 import statistics
 import sys
 
-from race_control.sweep_cli import parse_seeds
-
-TRACKS = ("three_gates.yaml", "slalom.yaml", "yawed.yaml")
+from race_matrix import add_matrix_arguments, fly_all
 
 
 def fly(job: tuple[str, str, str, int]) -> dict:
@@ -68,18 +65,10 @@ def summary(rows: list[dict], lighting: str) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--strategy", default="racing_line")
-    p.add_argument("--seeds", type=parse_seeds, default="1-10",
-                   help="as tello-race sweep's: 1-10, 1,3,5")
-    p.add_argument("--lighting", nargs="+", default=["artificial", "daylight"])
-    p.add_argument("--track", nargs="+", default=list(TRACKS))
-    p.add_argument("--jobs", type=int, default=None)
-    p.add_argument("--out", default="out/bench/bar_hits.json")
+    add_matrix_arguments(p, seeds="1-10", out="out/bench/bar_hits.json")
     a = p.parse_args(argv)
     jobs = [(a.strategy, t, li, s) for li in a.lighting for t in a.track for s in a.seeds]
-    ctx = multiprocessing.get_context("forkserver")
-    with ctx.Pool(a.jobs) as pool:
-        rows = pool.map(fly, jobs)
+    rows = fly_all(fly, jobs, a.jobs)
     table = [summary(rows, li) for li in a.lighting]
     for row in table:
         print(json.dumps(row))

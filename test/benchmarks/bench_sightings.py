@@ -16,19 +16,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing
 from pathlib import Path
 import statistics
 import sys
 
-from race_control.sweep_cli import parse_seeds
+from race_matrix import add_matrix_arguments, fly_all
 
-TRACKS = ("three_gates.yaml", "slalom.yaml", "yawed.yaml")
 BANDS_M = ((0.0, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 9.0))
-
-
-def _wrap_deg(a_rad: float) -> float:
-    return math.degrees((a_rad + math.pi) % (2.0 * math.pi) - math.pi)
 
 
 def fly(job: tuple[str, str, str, int, str]) -> dict:
@@ -38,6 +32,7 @@ def fly(job: tuple[str, str, str, int, str]) -> dict:
     import numpy as np
 
     cv2.setNumThreads(1)  # one race per core
+    from race_control.estimator import rot2, wrap
     from race_control.offline import fly_offline
     from tello_common.paths import resolve_param_path
     from tello_common.track import load_track
@@ -46,12 +41,12 @@ def fly(job: tuple[str, str, str, int, str]) -> dict:
     r = fly_offline(track, strategy, {}, lighting=lighting, seed=seed, realism=realism,
                     record_observations=True)
     rows = []
-    for obs, position, yaw, _pitch, _roll in r.observations:
-        c, s = math.cos(yaw), math.sin(yaw)
+    for obs, position, yaw in r.observations:
+        to_body = rot2(yaw).T
         best = None
         for g in gates:   # the gate it is: the one whose true body-frame position is nearest
             d = g.position - position
-            body = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]])
+            body = np.array([*(to_body @ d[:2]), d[2]])
             miss = float(np.linalg.norm(body[:2] - obs.position_m[:2]))
             if best is None or miss < best[0]:
                 best = (miss, g, body)
@@ -60,9 +55,9 @@ def fly(job: tuple[str, str, str, int, str]) -> dict:
         rows.append((
             true_range,
             float(np.hypot(obs.position_m[0], obs.position_m[1])) - true_range,
-            _wrap_deg(math.atan2(obs.position_m[1], obs.position_m[0])
-                      - math.atan2(body[1], body[0])),
-            _wrap_deg(obs.yaw_rad - (g.yaw_rad - yaw)),
+            math.degrees(wrap(math.atan2(obs.position_m[1], obs.position_m[0])
+                              - math.atan2(body[1], body[0]))),
+            math.degrees(wrap(obs.yaw_rad - (g.yaw_rad - yaw))),
             float(obs.position_m[2] - body[2]),
         ))
     return {"track": track, "lighting": lighting, "seed": seed, "sightings": rows}
@@ -92,20 +87,12 @@ def summary(races: list[dict], lighting: str) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--strategy", default="racing_line")
-    p.add_argument("--seeds", type=parse_seeds, default="1-5",
-                   help="as tello-race sweep's: 1-10, 1,3,5")
-    p.add_argument("--lighting", nargs="+", default=["artificial", "daylight"])
-    p.add_argument("--track", nargs="+", default=list(TRACKS))
+    add_matrix_arguments(p, seeds="1-5", out="out/bench/sightings.json")
     p.add_argument("--realism", default="real")
-    p.add_argument("--jobs", type=int, default=None)
-    p.add_argument("--out", default="out/bench/sightings.json")
     a = p.parse_args(argv)
     jobs = [(a.strategy, t, li, s, a.realism) for li in a.lighting for t in a.track
             for s in a.seeds]
-    ctx = multiprocessing.get_context("forkserver")
-    with ctx.Pool(a.jobs) as pool:
-        races = pool.map(fly, jobs)
+    races = fly_all(fly, jobs, a.jobs)
     table = [row for li in a.lighting for row in summary(races, li)]
     cols = ("range_m", "bearing_deg", "yaw_deg", "height_m")
     print(f"{'lighting':10s} {'range':6s} {'n':>5s}  " + "  ".join(

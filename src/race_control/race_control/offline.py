@@ -79,10 +79,9 @@ class OfflineResult:
     #: (t, true yaw, estimated yaw), rad in `world` (racing_line): the heading a far sighting
     #: needs to place the drone across a gate
     heading: list[tuple[float, float, float]] = field(default_factory=list)
-    #: (observation, true position (3,), true yaw, true pitch, roll) per gate handed to the
-    #: strategy, the truth of the frame's capture instant (bench_sightings.py)
-    observations: list[tuple[Any, np.ndarray, float, float, float]] = field(
-        default_factory=list)
+    #: (observation, true position (3,), true yaw) per gate handed to the strategy, the truth
+    #: of the frame's capture instant (bench_sightings.py)
+    observations: list[tuple[Any, np.ndarray, float]] = field(default_factory=list)
 
     @property
     def estimate_error_m(self) -> float | None:
@@ -231,7 +230,7 @@ def fly_offline(
                 )
                 if record_observations:
                     out.observations.append((gate, np.array(frame.pose[0], float),
-                                             float(frame.pose[1]), *map(float, frame.attitude)))
+                                             float(frame.pose[1])))
         judged = getattr(s, "last_sighting", None)
         cmd = s.step(gate, world.t)
         seen = getattr(s, "last_sighting", None)
