@@ -190,8 +190,14 @@
     # m/s toward the path per metre off it (1/s)
     racing_line.cross_track_gain: 1.0
     # steer from where the drone will be this much later, when the command acts: the rc path's
-    # dead time + lag (~0.3 + 0.2 s)
-    racing_line.lead_s: 0.5
+    # dead time + part of its lag
+    racing_line.lead_s: 0.4
+    # of lead_s, the part the Tello does nothing with a new command: over it the drone is
+    # predicted from the commands already sent (0 = lead_s x its velocity)
+    racing_line.dead_time_s: 0.3
+    # the Tello's velocity lag after the dead time (first order): the commands in flight are
+    # predicted through it
+    racing_line.response_time_s: 0.2
     # rad/s per rad of heading error (2.0 swung the heading +-0.3 rad with the rc delay)
     racing_line.yaw_gain: 1.2
     # yaw-rate clamp

@@ -187,3 +187,59 @@ def test_the_offline_loop_flies_racing_line_through_every_gate_and_waits_for_the
     assert (result.outcome, result.gates_passed, result.collisions) == ("finished", 3, 0)
     assert result.reason is None and result.lap_time_s is not None
     assert result.estimate_error_m is not None and result.estimate_error_m < 0.2
+
+
+def test_the_drone_is_predicted_through_the_commands_already_sent(track):
+    """Steering starts from where the commands in flight put the drone, not velocity x lead.
+
+    The realistic sim's rc path (0.3 s dead time, 0.2 s lag; no drift, exact gain): forward
+    at 0.5 m/s, then 'left' for the last 0.3 s, which the drone has not yet begun to fly.
+    Where it is 0.3 s later, the prediction must tell to 2 cm; velocity x 0.3 s is off by more
+    than 5 cm (it does not know the turn is coming).
+    """
+    from race_control.strategies.base import VelocityCommand
+    from tello_common.calibration import load_calibration
+    from tello_common.paths import default_camera_file
+    from tello_common.rc_mapping import twist_to_rc
+    from tello_sim.reality import preset, with_overrides
+    from tello_sim.world import SimConfig, SimWorld
+
+    realism = with_overrides(preset("real"), {"drift": False, "rc_gain_range": [1.0, 1.0],
+                                              "yaw_gain_range": [1.0, 1.0]})
+    world = SimWorld(track, load_calibration(default_camera_file()),
+                     SimConfig(seed=1, render=False), realism, "real")
+    world.takeoff()
+    dt = 1.0 / 30.0
+    while world.t < 6.0 and world.state.status != "flying":
+        world.step(dt)
+    s = make_strategy("racing_line", {**PARAMS, "racing_line.lead_s": 0.3,
+                                      "racing_line.dead_time_s": 0.3}, gates_total=3)
+    s.set_course(Course.from_track(track))
+    s.estimate.reset(world.t, world.state.position, world.state.yaw_rad)
+
+    def fly(cmd: VelocityCommand, seconds: float) -> None:
+        end = world.t + seconds
+        while world.t < end - 1e-9:
+            s.estimate.on_command(cmd, world.t)
+            world.set_rc(twist_to_rc(cmd.forward_mps, cmd.left_mps, cmd.up_mps,
+                                     cmd.yaw_rate_radps))
+            world.step(dt)
+
+    fly(VelocityCommand(forward_mps=0.5), 2.0)
+    fly(VelocityCommand(left_mps=0.5), 0.3)
+    s.estimate.reset(world.t, world.state.position, world.state.yaw_rad)   # the truth now
+    p, v = world.state.position.copy(), world.state.velocity_world.copy()
+    predicted = s._ahead(p, v, world.t)
+    linear = p + v * 0.3
+    fly(VelocityCommand(left_mps=0.5), 0.3)
+    truth = world.state.position
+    assert np.linalg.norm((predicted - truth)[:2]) < 0.02, (predicted, truth)
+    assert np.linalg.norm((linear - truth)[:2]) > 0.05, (linear, truth)
+
+
+def test_a_dead_time_longer_than_the_lead_is_refused():
+    from race_control.strategies.racing_line import RacingLineConfig
+
+    with pytest.raises(ValueError, match="dead_time_s .* must not exceed"):
+        RacingLineConfig(lead_s=0.2, dead_time_s=0.3).validate()
+    RacingLineConfig(lead_s=0.3, dead_time_s=0.3).validate()

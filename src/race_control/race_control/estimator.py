@@ -322,6 +322,12 @@ class PoseEstimator:
         while self._history and self._history[0][0] < now_s - c.history_s:
             self._history.popleft()
 
+    def commands_since(self, t: float) -> list[tuple[float, np.ndarray]]:
+        """Return the command in force at t (stamped t) and those sent after it, oldest first."""
+        out = [(t, self._command_at(t))]
+        out.extend((when, c) for when, c in self._commands if when > t)
+        return out
+
     def _command_at(self, t: float) -> np.ndarray:
         """Return the command in force at t: [forward, left, up, yaw rate]."""
         cmd = _ZERO

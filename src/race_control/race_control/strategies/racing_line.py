@@ -9,7 +9,9 @@ enters and leaves every gate along its normal (race_control.planner) and tracks 
   on curves (`max_lateral_accel_mps2`) and near a gate when the estimate's uncertainty across
   the gate leaves less than the gate's clearance (`sigma_k` standard deviations must fit);
 - direction: toward a point `lookahead_m` (+ `lookahead_time_s` x speed) along the path from
-  where the drone will be when the command acts (`lead_s` ahead: the rc path's dead time),
+  where the drone will be when the command acts (`lead_s` ahead: over its first `dead_time_s`
+  the drone flies the commands already sent, through a `response_time_s` lag; the rest at
+  the velocity that leaves it with),
   plus `cross_track_gain` times the distance off the path, toward it;
 - heading: at the next gate (its marker keeps the estimate fresh), along its normal for the
   last `align_m` before it;
@@ -34,7 +36,7 @@ import numpy as np
 
 from tello_common.params import param
 
-from ..estimator import EstimatorConfig, GatePose, PoseEstimator, rot2, Telemetry, wrap
+from ..estimator import BF, BL, EstimatorConfig, GatePose, PoseEstimator, rot2, Telemetry, wrap
 from ..planner import gate_normal, Path, plan_path, PlannerConfig
 from .base import (
     DISTANCE,
@@ -69,8 +71,15 @@ class RacingLineConfig:
     lookahead_time_s: float = param(0.3, "... plus this times the speed", DURATION)
     cross_track_gain: float = param(1.0, "m/s toward the path per metre off it (1/s)", GAIN)
     lead_s: float = param(
-        0.5, "steer from where the drone will be this much later, when the command acts: the "
-        "rc path's dead time + lag (~0.3 + 0.2 s)", (0.0, 5.0))
+        0.4, "steer from where the drone will be this much later, when the command acts: the "
+        "rc path's dead time + part of its lag", (0.0, 5.0))
+    dead_time_s: float = param(
+        0.3, "of lead_s, the part the Tello does nothing with a new command: over it the "
+        "drone is predicted from the commands already sent (0 = lead_s x its velocity)",
+        (0.0, 5.0))
+    response_time_s: float = param(
+        0.2, "the Tello's velocity lag after the dead time (first order): the commands "
+        "in flight are predicted through it", (0.01, 5.0))
     yaw_gain: float = param(1.2, "rad/s per rad of heading error (2.0 swung the heading "
                             "+-0.3 rad with the rc delay)", GAIN)
     yaw_rate_max_radps: float = param(1.2, "yaw-rate clamp", YAW_RATE)
@@ -110,10 +119,13 @@ class RacingLineConfig:
         for name in ("max_speed_mps", "min_speed_mps", "max_lateral_accel_mps2",
                      "curvature_window_m", "lookahead_m", "yaw_gain", "yaw_rate_max_radps",
                      "pass_zone_m", "drone_radius_m", "sigma_k", "slow_zone_m", "lost_sigma_m",
-                     "replan_offset_m", "takeoff_height_m"):
+                     "replan_offset_m", "takeoff_height_m", "response_time_s"):
             require_positive(name, getattr(self, name))
-        for name in ("lookahead_time_s", "lead_s", "align_m", "pass_margin_m", "cross_track_gain",
-                     "replan_correction_m"):
+        if self.dead_time_s > self.lead_s:
+            raise ValueError(f"dead_time_s ({self.dead_time_s}) is part of lead_s "
+                             f"({self.lead_s}) and must not exceed it")
+        for name in ("lookahead_time_s", "lead_s", "dead_time_s", "align_m", "pass_margin_m",
+                     "cross_track_gain", "replan_correction_m"):
             require_positive(name, getattr(self, name), allow_zero=True)
         if self.max_speed_mps > MAX_SPEED_MPS * 1.5:
             raise ValueError(f"max_speed_mps must be <= {MAX_SPEED_MPS * 1.5}, "
@@ -282,7 +294,7 @@ class RacingLineStrategy(PhasedStrategy):
         if self._replan or self.path is None:
             self._plan(p, v)
         path = self.path
-        ahead = p + v * cfg.lead_s
+        ahead = self._ahead(p, v, now_s)
         i = path.nearest(ahead, max(0, self._index - 10))
         if float(np.linalg.norm(path.points[i] - ahead)) > cfg.replan_offset_m:
             self._plan(p, v)
@@ -317,6 +329,37 @@ class RacingLineStrategy(PhasedStrategy):
         gain = max(est.rc_gain, 0.3)
         return VelocityCommand(forward_mps=float(body[0]) / gain, left_mps=float(body[1]) / gain,
                                up_mps=float(v_world[2]) / gain, yaw_rate_radps=yaw_rate)
+
+    def _ahead(self, p: np.ndarray, v: np.ndarray, now_s: float) -> np.ndarray:
+        """Where the drone will be `lead_s` from now, when a command sent now acts.
+
+        Over the dead time the drone still flies the commands already sent: their effect
+        is predicted through a first-order lag (on a curve, velocity x lead points outside
+        it). The rest of lead_s, the lag of the new command itself, at the predicted velocity.
+        """
+        cfg, est = self.config, self.estimate
+        if cfg.dead_time_s <= 0.0:
+            return p + v * cfg.lead_s
+        p, v = p.astype(float).copy(), v.astype(float).copy()
+        yaw = est.yaw_rad
+        bias = est.x[BF:BL + 1]
+        gain = max(est.rc_gain, 0.3)
+        commands = est.commands_since(now_s - cfg.dead_time_s)
+        dt = 1.0 / 50.0
+        alpha = 1.0 - math.exp(-dt / cfg.response_time_s)
+        t, j = now_s - cfg.dead_time_s, 0
+        while t < now_s - 1e-9:
+            while j + 1 < len(commands) and commands[j + 1][0] <= t:
+                j += 1
+            cmd = commands[j][1]
+            step = min(dt, now_s - t)
+            target = np.array([*(rot2(yaw) @ (gain * cmd[:2] - bias)), gain * cmd[2]])
+            v += (target - v) * (alpha if step == dt else 1.0 - math.exp(
+                -step / cfg.response_time_s))
+            p += v * step
+            yaw += float(cmd[3]) * step
+            t += step
+        return p + v * (cfg.lead_s - cfg.dead_time_s)
 
     def _speed(self, path: Path, i: int, k: int, along: float) -> float:
         cfg, est = self.config, self.estimate
