@@ -215,3 +215,23 @@ def test_the_latency_spread_explains_a_sighting_taken_in_a_turn():
     assert d2_fixed > 4.0 * d2_spread, (d2_fixed, d2_spread)
     assert d2_spread < 3.0
     assert moved_spread < 0.5 * moved_fixed, (moved_spread, moved_fixed)
+
+
+def test_an_imposed_part_is_known_and_no_sighting_moves_it():
+    """impose() (the offline truth arms): the part takes the value and keeps it."""
+    est = PoseEstimator(EstimatorConfig())
+    est.reset(0.0, [0.0, 0.0, 1.0], 0.0)
+    est.predict(0.1)
+    est.impose(yaw_rad=0.02, flow_bias_world_mps=[0.1, -0.05, 0.0])
+    assert est.yaw_rad == pytest.approx(0.02)
+    np.testing.assert_allclose(est.flow_bias_world_mps, [0.1, -0.05], atol=1e-12)
+    # a sighting 5 cm across the truth, now (no time for the process noise to return): the
+    # position takes it, the imposed parts do not
+    obs = sighting(GATES[0], [0.0, 0.05, 1.0], 0.02, 0.1)
+    assert est.on_gate(obs, GATES).accepted
+    assert est.yaw_rad == pytest.approx(0.02, abs=1e-6)
+    np.testing.assert_allclose(est.flow_bias_world_mps, [0.1, -0.05], atol=1e-6)
+    assert abs(est.position_m[1]) > 0.01
+    est.impose(position_m=[1.0, 2.0, 1.5])
+    np.testing.assert_allclose(est.position_m, [1.0, 2.0, 1.5])
+    assert est.position_sigma_m < 1e-4

@@ -243,3 +243,20 @@ def test_a_dead_time_longer_than_the_lead_is_refused():
     with pytest.raises(ValueError, match="dead_time_s .* must not exceed"):
         RacingLineConfig(lead_s=0.2, dead_time_s=0.3).validate()
     RacingLineConfig(lead_s=0.3, dead_time_s=0.3).validate()
+
+
+def test_the_truth_arms_of_the_offline_loop():
+    """fly_offline(truth_in_estimate=...): the named parts are the sim's truth, others refused."""
+    from race_control.offline import fly_offline
+
+    r = fly_offline("three_gates.yaml", "racing_line", timeout_s=4.0,
+                    truth_in_estimate=("position", "heading", "flow_bias"))
+    # the estimate is the truth of the step before (one 1/30 s step at < 1 m/s)
+    assert r.estimate_error_m is not None and r.estimate_error_m < 0.01, r.estimate_error_m
+    free = fly_offline("three_gates.yaml", "racing_line", timeout_s=4.0)
+    assert free.estimate_error_m > 2 * r.estimate_error_m
+    with pytest.raises(ValueError, match="each one of position, heading, flow_bias"):
+        fly_offline("three_gates.yaml", "racing_line", truth_in_estimate=("velocity",))
+    with pytest.raises(ValueError, match="drone_frame keeps no pose estimate"):
+        fly_offline("three_gates.yaml", "drone_frame", timeout_s=1.0,
+                    truth_in_estimate=("position",))

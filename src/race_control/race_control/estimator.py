@@ -322,6 +322,29 @@ class PoseEstimator:
         while self._history and self._history[0][0] < now_s - c.history_s:
             self._history.popleft()
 
+    def impose(self, position_m: Sequence[float] | None = None, yaw_rad: float | None = None,
+               flow_bias_world_mps: Sequence[float] | None = None) -> None:
+        """Set parts of the state to known values with no uncertainty left in them.
+
+        What a perfect sensor of that part would tell: the offline loop's truth arms
+        (race_control.offline `truth_in_estimate`) use it to measure what each part's error
+        costs. Sightings then no longer move the imposed parts.
+        """
+        parts: list[int] = []
+        if position_m is not None:
+            self.x[:3] = np.asarray(position_m, float)[:3]
+            parts += [X, Y, Z]
+        if yaw_rad is not None:
+            self.x[YAW] = wrap(float(yaw_rad))
+            parts.append(YAW)
+        if flow_bias_world_mps is not None:
+            self.x[BF:BL + 1] = rot2(self.x[YAW]).T @ np.asarray(flow_bias_world_mps, float)[:2]
+            parts += [BF, BL]
+        for i in parts:
+            self.P[i, :] = 0.0
+            self.P[:, i] = 0.0
+            self.P[i, i] = 1e-10
+
     def commands_since(self, t: float) -> list[tuple[float, np.ndarray]]:
         """Return the command in force at t (stamped t) and those sent after it, oldest first."""
         out = [(t, self._command_at(t))]

@@ -16,7 +16,7 @@ import json
 import math
 import sys
 import time
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -130,6 +130,25 @@ class OfflineResult:
         return "timeout" if self.timed_out else "done"
 
 
+TRUTH_PARTS = ("position", "heading", "flow_bias")
+
+
+def _impose_truth(strategy, world, parts: tuple[str, ...]) -> None:
+    """Replace `parts` of the strategy's pose estimate by the sim's truth of this instant."""
+    est = getattr(strategy, "estimate", None)
+    if est is None:
+        raise ValueError(f"truth_in_estimate: {strategy.name} keeps no pose estimate")
+    if not est.initialised:
+        return
+    est.predict(world.t)
+    est.impose(
+        position_m=world.state.position if "position" in parts else None,
+        yaw_rad=world.state.yaw_rad if "heading" in parts else None,
+        flow_bias_world_mps=(world.dynamics.velocity_bias_world if "flow_bias" in parts
+                             else None),
+    )
+
+
 def fly_offline(
     track_file: str,
     strategy: str,
@@ -146,7 +165,14 @@ def fly_offline(
     detector_params: Mapping[str, Any] | None = None,
     files: ParamsSnapshot | None = None,
     record_observations: bool = False,
+    truth_in_estimate: Sequence[str] = (),
 ) -> OfflineResult:
+    """Fly one race in lock step (see the module docstring).
+
+    `truth_in_estimate` (racing_line, sim only): parts of the pose estimate replaced by the
+    sim's truth before every control step, with no uncertainty left (TRUTH_PARTS:
+    position, heading, flow_bias): what the race would be with that part known exactly.
+    """
     from gate_perception.config import config_for_track
     from gate_perception.detector import GateDetector
     from tello_common.calibration import load_calibration
@@ -162,6 +188,10 @@ def fly_offline(
 
     if realism not in PRESETS:
         raise ValueError(f"realism {realism!r}: one of {', '.join(PRESETS)}")
+    truth = tuple(truth_in_estimate)
+    unknown = [t for t in truth if t not in TRUTH_PARTS]
+    if unknown:
+        raise ValueError(f"truth_in_estimate {unknown}: each one of {', '.join(TRUTH_PARTS)}")
     # the parameter files' values (a sweep reads them once and passes them), then `params`
     files = files or ParamsSnapshot.read()
     values = {**files.controller, **(params or {})}
@@ -232,6 +262,8 @@ def fly_offline(
                     out.observations.append((gate, np.array(frame.pose[0], float),
                                              float(frame.pose[1])))
         judged = getattr(s, "last_sighting", None)
+        if truth:
+            _impose_truth(s, world, truth)
         cmd = s.step(gate, world.t)
         seen = getattr(s, "last_sighting", None)
         if seen is not None and seen is not judged:
@@ -288,7 +320,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="after the result, a line per bar hit: the estimate's error along and "
                    "across the gate, the time since the last accepted sighting, the flow bias "
                    "(racing_line)")
+    p.add_argument("--truth-in-estimate", default="",
+                   help="comma-separated parts of racing_line's estimate the sim's truth "
+                   f"replaces every step: {', '.join(TRUTH_PARTS)} (what each costs)")
     a = p.parse_args(argv)
+    truth = tuple(t for t in a.truth_in_estimate.split(",") if t)
     r = fly_offline(
         a.track,
         a.strategy,
@@ -299,6 +335,7 @@ def main(argv: list[str] | None = None) -> int:
         realism=a.realism,
         realism_set=dict(a.realism_set),
         detector_params=dict(a.detector_set),
+        truth_in_estimate=truth,
     )
     err = r.estimate_error_m
     print(
