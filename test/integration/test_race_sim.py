@@ -11,6 +11,8 @@ import json
 from pathlib import Path
 import subprocess
 import sys
+import time
+from typing import Any
 
 import pytest
 
@@ -134,6 +136,23 @@ def _node_pid(module: str, domain_id: int) -> int | None:
     return None
 
 
+def sim_clock_at(clock: list[tuple[float, Any]], wall_s: float, window_s: float = 0.3) -> float:
+    """Return the sim's clock at monotonic time `wall_s`, from /clock and when it arrived.
+
+    The newest message received is as stale as the probe's delivery: on a loaded machine its
+    thread can lag by most of a second, which a test of how soon something follows would
+    charge to the node under test. A message arrives after it was sent, never before, so the
+    one of the last `window_s` that came soonest (the largest sim - arrival) dates the clock
+    best; the sim runs at about wall speed over that short a window.
+    """
+    recent = [(wall, m.clock.sec + m.clock.nanosec * 1e-9) for wall, m in clock
+              if wall_s - window_s <= wall <= wall_s]
+    if not recent:
+        wall, m = clock[-1]
+        return m.clock.sec + m.clock.nanosec * 1e-9
+    return wall_s + max(sim - wall for wall, sim in recent)
+
+
 def test_the_drone_lands_at_once_when_the_controller_dies(ros_env, ros_domain, probe, tmp_path):
     """SIGKILL the race_controller 2 s (sim) after start, mid-approach.
 
@@ -185,7 +204,9 @@ def test_the_drone_lands_at_once_when_the_controller_dies(ros_env, ros_domain, p
         pid = _node_pid("race_control.node", ros_domain)
         assert pid is not None
         os.kill(pid, signal.SIGKILL)
-        t_kill = sim_now()
+        wall_kill = time.monotonic()
+        t_kill = sim_clock_at(probe.snapshot("/clock"), wall_kill)
+        t_newest = sim_now()
         pose = probe.latest("/tello/ground_truth").pose.position
         rc = runner.wait(timeout=120)
     finally:
@@ -210,6 +231,7 @@ def test_the_drone_lands_at_once_when_the_controller_dies(ros_env, ros_domain, p
     print(
         f"\nkill at sim {t_kill:.2f} s (z {pose.z:.2f} m, vz {vz_mps:+.2f} m/s): landed after "
         f"{landed_t - t_kill:.2f} s ({late_s:+.2f} s beyond the descent), moved {drift_m:.2f} m"
+        f"; the newest /clock the probe had then: {t_newest:.2f} s"
     )
     assert rc == 1
     # the land follows the death at once (before: after the dead controller's 3 s `stop`
