@@ -235,3 +235,69 @@ def test_an_imposed_part_is_known_and_no_sighting_moves_it():
     est.impose(position_m=[1.0, 2.0, 1.5])
     np.testing.assert_allclose(est.position_m, [1.0, 2.0, 1.5])
     assert est.position_sigma_m < 1e-4
+
+
+def _late_and_in_order(rewind: bool, latency_s: float = 0.25):
+    """Fly one flight into two filters: sightings `latency_s` late, and at their capture.
+
+    Straight at 0.5 m/s with a (0.1, -0.1) m/s flow bias; telemetry at 10 Hz, a predict at
+    30 Hz, 30 sightings of gate 0 (no noise) captured at 20 Hz from t = 1 s.
+    """
+    from dataclasses import replace
+
+    late = PoseEstimator(replace(EstimatorConfig(), latency_s=latency_s,
+                                 rewind_sightings=rewind))
+    in_order = PoseEstimator(replace(EstimatorConfig(), latency_s=0.0, latency_min_s=0.0))
+    for est in (late, in_order):
+        est.reset(0.0, [0.2, -0.15, 1.0], 0.05)
+    v, bias = np.array([0.5, 0.1]), np.array([0.1, -0.1])
+
+    def truth(t):
+        return np.array([v[0] * t, v[1] * t, 1.0])
+
+    events = [(round(0.1 * k, 6), 0, "telemetry", 0.0) for k in range(1, 30)]
+    events += [(round(k / 30, 6), 1, "predict", 0.0) for k in range(1, 90)]
+    captures = [round(1.01 + k / 20, 6) for k in range(30)]
+    events += [(c, 2, "at capture", c) for c in captures]
+    events += [(round(c + latency_s, 6), 2, "late", c) for c in captures]
+    for t, _, kind, captured in sorted(events):
+        if kind == "telemetry":
+            for est in (late, in_order):
+                est.on_telemetry(Telemetry(t, np.array([*(v + bias), 0.0]), 0.0, height_m=1.0))
+        elif kind == "predict":
+            late.predict(t)
+            in_order.predict(t)
+        elif kind == "at capture":
+            assert in_order.on_gate(sighting(GATES[0], truth(t), 0.0, t), GATES, prefer=0).accepted
+        else:
+            assert late.on_gate(sighting(GATES[0], truth(captured), 0.0, t), GATES,
+                                prefer=0).accepted
+    late.predict(3.0)
+    in_order.predict(3.0)
+    return late, in_order
+
+
+def test_a_late_sighting_is_fused_as_if_it_had_come_at_its_capture():
+    """rewind_sightings: a sighting 0.25 s late leaves the filter as an in-order one would.
+
+    The filter goes back to its state at the capture, fuses it there and dead-reckons again on
+    the telemetry since. The old way (the innovation of then added to the state of now) ends
+    about 1 cm and 0.01 m/s of bias away.
+    """
+    late, in_order = _late_and_in_order(rewind=True)
+    assert np.abs(late.x - in_order.x).max() < 1e-4, (late.x, in_order.x)
+    assert np.abs(late.P - in_order.P).max() < 1e-5
+    shifted, in_order = _late_and_in_order(rewind=False)
+    assert np.linalg.norm((shifted.x - in_order.x)[:2]) > 0.005
+    assert np.abs(shifted.x[4:6] - in_order.x[4:6]).max() > 0.005
+
+
+def test_a_rejected_late_sighting_leaves_the_filter_as_it_was():
+    from dataclasses import replace
+
+    est = PoseEstimator(replace(EstimatorConfig(), rewind_sightings=True))
+    errors, _ = fly(est, seconds=2.0)
+    x, p_cov, t = est.x.copy(), est.P.copy(), est.t
+    far = GateObservation(stamp_s=t, position_m=np.array([1.0, 1.5, 0.0]), yaw_rad=0.0)
+    assert not est.on_gate(far, GATES, prefer=0).accepted
+    assert est.t == t and np.array_equal(est.x, x) and np.array_equal(est.P, p_cov)

@@ -21,8 +21,13 @@ Inputs:
   over commanded speed once the command has had time to act) and the fallback prediction;
 - `on_gate(GateObservation, gates)`: a sighting. The gate's pose is known from the track, so
   the sighting measures the drone's pose. The image left the camera `latency` before its
-  stamp: the innovation is taken against the state of that instant (a short history of
-  states), the correction is added to the present one and to the history after it. The gate
+  stamp: the filter goes back to its state and covariance of that instant (it keeps the
+  steps of the last `history_s`), fuses the sighting there and dead-reckons again on the
+  telemetry since (`rewind_sightings`), exactly what it would have done had the sighting
+  come at once: only the flight up to the capture moved the drone from where the bias put
+  it. Off (the default, what the published races flew), the innovation against the state of
+  that instant corrects the present state with the present covariance, and the history
+  after the capture moves with it. The gate
   seen is the one whose predicted sighting is nearest (Mahalanobis); a sighting further than
   `gate_chi2` from every gate is rejected as an outlier (a wrong detection, a wrong gate).
 - the video latency: `learn_latency` keeps, per candidate latency, a running mean of the
@@ -154,6 +159,12 @@ class EstimatorConfig:
     rc_gain_memory: float = param(0.9, "rc gain estimate: weight of its running mean",
                                   (0.0, 1.0))
     history_s: float = param(1.0, "how much past it keeps (> latency_max_s)", (0.0, 10.0))
+    rewind_sightings: bool = param(
+        False, "fuse a sighting at its capture instant: go back to the filter's state then, "
+        "update, and dead-reckon again on the telemetry since (exact; it learns a wandering "
+        "flow bias the default cannot). Off: the innovation of then corrects the state of "
+        "now with the covariance of now (measured under real: on, daylight 83.8 -> 96.2 % "
+        "of gates, but slower laps; not yet the default)")
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
@@ -211,6 +222,10 @@ class PoseEstimator:
         self._lags = np.arange(lo, hi + 1e-9, step)
         self._lag_cost = np.zeros(len(self._lags))
         self._history: deque[tuple[float, np.ndarray]] = deque()
+        # for rewind_sightings: what moved the filter since history_s ago, each with the
+        # filter as it left it (t, kind, payload, x, P, telemetry, yaw rate)
+        self._timeline: deque[tuple] = deque()
+        self._replaying = False
         self._telemetry: Telemetry | None = None
         self._yaw_rate = 0.0
         self._commands: deque[tuple[float, np.ndarray]] = deque()
@@ -228,6 +243,8 @@ class PoseEstimator:
         self.t = t
         self._history.clear()
         self._history.append((t, self.x.copy()))
+        self._timeline.clear()
+        self._note("start", None)
 
     @property
     def initialised(self) -> bool:
@@ -318,9 +335,65 @@ class PoseEstimator:
         q_noise[BG, BG] = c.gyro_bias_sigma_radps ** 2 * (1.0 - gyro_decay * gyro_decay)
         self.P = f_jac @ self.P @ f_jac.T + q_noise
         self.t = now_s
+        if self._replaying:
+            return
         self._history.append((now_s, self.x.copy()))
         while self._history and self._history[0][0] < now_s - c.history_s:
             self._history.popleft()
+        self._note("predict", None)
+
+    # ----------------------------------------------------------------------- rewinding
+    def _note(self, kind: str, payload) -> None:
+        """Remember one step of the filter and the state it left (rewind_sightings)."""
+        if self._replaying or not self.config.rewind_sightings:
+            return
+        self._timeline.append((self.t, kind, payload, self.x.copy(), self.P.copy(),
+                               self._telemetry, self._yaw_rate))
+        while len(self._timeline) > 1 and self._timeline[1][0] < self.t - self.config.history_s:
+            self._timeline.popleft()
+
+    def _rewind_to(self, t: float) -> int | None:
+        """Restore the filter as it was at the last step at or before t; return its index."""
+        line = self._timeline
+        if not line or line[0][0] > t:
+            return None
+        i = len(line) - 1
+        while line[i][0] > t:
+            i -= 1
+        when, _, _, x, p_cov, tel, yaw_rate = line[i]
+        self.t, self.x, self.P = when, x.copy(), p_cov.copy()
+        self._telemetry, self._yaw_rate = tel, yaw_rate
+        return i
+
+    def _replay_from(self, i: int, now_s: float, sighting: tuple) -> None:
+        """After a sighting fused at the rewound instant: dead-reckon again to now_s.
+
+        The steps after index i (predictions, telemetry, sightings fused since) are taken
+        again from the corrected state, and noted anew.
+        """
+        later = list(self._timeline)[i + 1:]
+        for _ in range(len(later)):
+            self._timeline.pop()
+        self._note("gate", sighting)
+        for when, kind, payload, *_ in later:
+            if kind == "telemetry":
+                self._take_telemetry(payload)
+            elif kind == "gate":
+                self._fuse_again(payload)
+            else:
+                self.predict(when)
+        self.predict(now_s)
+        self._history = deque((when, x.copy()) for when, _, _, x, *_ in self._timeline)
+
+    def _fuse_again(self, sighting: tuple) -> None:
+        """Fuse an accepted sighting again at its capture instant (no gating: it was gated)."""
+        t_then, z, gate, r_gate = sighting
+        self.predict(t_then)
+        h, h_jac = self._sighting_model(self.x, gate)
+        y = z - h
+        y[3] = wrap(y[3])
+        self._update(y, h_jac, r_gate)
+        self._note("gate", sighting)
 
     def impose(self, position_m: Sequence[float] | None = None, yaw_rad: float | None = None,
                flow_bias_world_mps: Sequence[float] | None = None) -> None:
@@ -344,6 +417,9 @@ class PoseEstimator:
             self.P[i, :] = 0.0
             self.P[:, i] = 0.0
             self.P[i, i] = 1e-10
+        # a rewind must not go back behind what is now known
+        self._timeline.clear()
+        self._note("start", None)
 
     def commands_since(self, t: float) -> list[tuple[float, np.ndarray]]:
         """Return the command in force at t (stamped t) and those sent after it, oldest first."""
@@ -373,18 +449,24 @@ class PoseEstimator:
         if not (math.isfinite(tel.stamp_s) and np.all(np.isfinite(tel.velocity_body_mps))
                 and math.isfinite(tel.yaw_rad)):
             return
+        self._take_telemetry(tel)
+        self._learn_rc_gain(tel)
+
+    def _take_telemetry(self, tel: Telemetry) -> None:
+        """Predict to the message, take its yaw rate and velocity, fuse its height."""
         if self.t is not None:
             self.predict(tel.stamp_s)
         prev = self._telemetry
         if prev is not None and tel.stamp_s > prev.stamp_s:
             self._yaw_rate = wrap(tel.yaw_rad - prev.yaw_rad) / (tel.stamp_s - prev.stamp_s)
         self._telemetry = tel
-        self._learn_rc_gain(tel)
         if self.t is not None and tel.height_m is not None and math.isfinite(tel.height_m):
             h_jac = np.zeros((1, N_STATE))
             h_jac[0, Z] = 1.0
             self._update(np.array([tel.height_m - self.x[Z]]), h_jac,
                          np.array([[self.config.height_noise_m ** 2]]))
+        if self.t is not None:
+            self._note("telemetry", tel)
 
     def _learn_rc_gain(self, tel: Telemetry) -> None:
         """Learn the rc gain: telemetry speed over the commanded speed.
@@ -493,9 +575,20 @@ class PoseEstimator:
         if self.t is None or not gates:
             return SightingResult(False, -1, math.inf)
         self.predict(max(self.t, obs.stamp_s))
+        now = self.t
+        t_then = obs.stamp_s - self.latency_s
+        before = self.x[:2].copy()
+        saved = (self.t, self.x.copy(), self.P.copy(), self._telemetry, self._yaw_rate)
+        rewound = self._rewind_to(t_then) if self.config.rewind_sightings else None
+        if rewound is not None:
+            self._replaying = True          # the steps from here are noted by _replay_from
+            self.predict(t_then)
+            self._replaying = False
+            x_then = self.x
+        else:
+            x_then = self._state_at(t_then)
         z = self._measurement(obs, self._telemetry)
         r_noise = self._sighting_noise(obs)
-        x_then = self._state_at(obs.stamp_s - self.latency_s)
         # the velocity is the same for every candidate gate
         v_world = self.velocity_world_mps(self.t) if self.config.latency_sigma_s > 0.0 else None
         best = (math.inf, -1, None, None, None, None)
@@ -513,27 +606,30 @@ class PoseEstimator:
                 best = (d2, i, y, h_jac, s_innov, r_gate)
         d2, index, y, h_jac, s_innov, r_gate = best
         if d2 > self.config.gate_chi2:
+            self.t, self.x, self.P, self._telemetry, self._yaw_rate = saved
             self.rejected += 1
             return SightingResult(False, index, d2)
         if self.config.learn_latency and float(
                 np.linalg.norm(self.velocity_world_mps(self.t)[:2])) > 0.25:
-            self._learn_latency(z, gates[index], r_noise)   # at a hover every latency fits
-        before = self.x[:2].copy()
+            self._learn_latency(z, gates[index], r_noise, now)   # at a hover every latency fits
         dx = self._update(y, h_jac, r_gate, s_innov)
-        # the history after the capture instant moves with the correction
-        t_then = obs.stamp_s - self.latency_s
-        for when, x in self._history:
-            if when >= t_then:
-                x += dx
-                x[YAW] = wrap(x[YAW])
+        if rewound is not None:
+            self._replay_from(rewound, now, (t_then, z, gates[index], r_gate))
+        else:
+            # the history after the capture instant moves with the correction
+            for when, x in self._history:
+                if when >= t_then:
+                    x += dx
+                    x[YAW] = wrap(x[YAW])
         self.accepted += 1
         return SightingResult(True, index, d2, float(np.linalg.norm(self.x[:2] - before)))
 
-    def _learn_latency(self, z: np.ndarray, gate: GatePose, r_noise: np.ndarray) -> None:
+    def _learn_latency(self, z: np.ndarray, gate: GatePose, r_noise: np.ndarray,
+                       now_s: float) -> None:
         m = self.config.latency_memory
         costs = np.empty(len(self._lags))
         for k, lag in enumerate(self._lags):
-            h, _ = self._sighting_model(self._state_at(self.t - lag), gate)
+            h, _ = self._sighting_model(self._state_at(now_s - lag), gate)
             e = (z - h)[:2]
             costs[k] = float(e @ np.linalg.solve(r_noise[:2, :2], e))
         self._lag_cost = m * self._lag_cost + (1.0 - m) * costs
