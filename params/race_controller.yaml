@@ -189,6 +189,10 @@
     racing_line.lookahead_time_s: 0.3
     # m/s toward the path per metre off it (1/s)
     racing_line.cross_track_gain: 1.0
+    # this fraction of the estimated flow bias is added to the command (the Tello flies its
+    # biased velocity estimate to the command; 0: the cross-track term alone pulls the drone
+    # back, behind by bias / cross_track_gain)
+    racing_line.bias_feedforward: 0.0
     # steer from where the drone will be this much later, when the command acts: the rc path's
     # dead time + part of its lag
     racing_line.lead_s: 0.4
@@ -287,6 +291,12 @@
     racing_line.rc_gain_memory: 0.9
     # how much past it keeps (> latency_max_s)
     racing_line.history_s: 1.0
+    # fuse a sighting at its capture instant: go back to the filter's state then, update, and
+    # dead-reckon again on the telemetry since (exact; it learns a wandering flow bias the
+    # default cannot). Off: the innovation of then corrects the state of now with the
+    # covariance of now (measured under real: on, daylight 83.8 -> 96.2 % of gates, but slower
+    # laps; not yet the default)
+    racing_line.rewind_sightings: false
     # path: straight flight either side of a gate's centre
     racing_line.straight_m: 0.6
     # path: Hermite tangent length between gates, times the chord

@@ -260,3 +260,26 @@ def test_the_truth_arms_of_the_offline_loop():
     with pytest.raises(ValueError, match="drone_frame keeps no pose estimate"):
         fly_offline("three_gates.yaml", "drone_frame", timeout_s=1.0,
                     truth_in_estimate=("position",))
+
+
+def test_the_command_asks_for_the_flow_bias_too(track):
+    """bias_feedforward: the Tello holds its biased flow estimate at the command.
+
+    With a known body bias of (0.05, 0.12) m/s, full feedforward sends that much more, body
+    axes, divided by the rc gain, than the same step with none; half sends half.
+    """
+    cmds = {}
+    for ff in (0.0, 0.5, 1.0):
+        s = make_strategy("racing_line", {**PARAMS, "racing_line.bias_feedforward": ff,
+                                          "racing_line.max_speed_mps": 0.3},   # not clamped
+                          gates_total=3)
+        s.set_course(Course.from_track(track))
+        s.reset(0.0)
+        s.estimate.rc_gain = 0.8
+        yaw = s.estimate.yaw_rad
+        c, si = math.cos(yaw), math.sin(yaw)
+        s.estimate.impose(flow_bias_world_mps=[c * 0.05 - si * 0.12, si * 0.05 + c * 0.12, 0])
+        cmd = s.step(None, 0.0)
+        cmds[ff] = np.array([cmd.forward_mps, cmd.left_mps])
+    assert cmds[1.0] - cmds[0.0] == pytest.approx(np.array([0.05, 0.12]) / 0.8, abs=1e-9)
+    assert cmds[0.5] - cmds[0.0] == pytest.approx(np.array([0.05, 0.12]) / 1.6, abs=1e-9)

@@ -70,6 +70,10 @@ class RacingLineConfig:
     lookahead_m: float = param(0.25, "steer toward the path point this far ahead ...", DISTANCE)
     lookahead_time_s: float = param(0.3, "... plus this times the speed", DURATION)
     cross_track_gain: float = param(1.0, "m/s toward the path per metre off it (1/s)", GAIN)
+    bias_feedforward: float = param(
+        0.0, "this fraction of the estimated flow bias is added to the command (the Tello "
+        "flies its biased velocity estimate to the command; 0: the cross-track term alone "
+        "pulls the drone back, behind by bias / cross_track_gain)", (0.0, 1.0))
     lead_s: float = param(
         0.4, "steer from where the drone will be this much later, when the command acts: the "
         "rc path's dead time + part of its lag", (0.0, 5.0))
@@ -325,7 +329,8 @@ class RacingLineStrategy(PhasedStrategy):
             want = math.atan2(to_gate[1], to_gate[0])
         yaw_rate = cfg.yaw_gain * wrap(want - est.yaw_rad)
         yaw_rate = max(-cfg.yaw_rate_max_radps, min(cfg.yaw_rate_max_radps, yaw_rate))
-        body = rot2(est.yaw_rad).T @ v_world[:2]
+        # the Tello holds its flow estimate (true + bias) at the command: ask for the bias too
+        body = rot2(est.yaw_rad).T @ v_world[:2] + cfg.bias_feedforward * est.x[BF:BL + 1]
         gain = max(est.rc_gain, 0.3)
         return VelocityCommand(forward_mps=float(body[0]) / gain, left_mps=float(body[1]) / gain,
                                up_mps=float(v_world[2]) / gain, yaw_rate_radps=yaw_rate)
