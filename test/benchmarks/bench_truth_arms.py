@@ -6,7 +6,9 @@ Flies the same seeded races (race_control.offline, one per core) once per arm: t
 it is, then with the sim's truth in place of its flow bias, its heading, or its whole pose
 (`fly_offline(truth_in_estimate=...)`: imposed before every control step, with no uncertainty
 left). An arm that passes many more gates than the filter names the part whose error costs
-them; the whole-pose arm is what the command path alone allows. Prints % of gates per arm and
+them; the whole-pose arm is what the command path alone allows. The bias at each sighting's
+capture (carried by the filter between) is the best a filter learning it from sightings could
+know, where the bias every step is known even in a blind stretch. Prints % of gates per arm and
 lighting and writes out/bench/truth_arms.json.
 """
 
@@ -22,6 +24,7 @@ from race_matrix import add_matrix_arguments, fly_all
 ARMS = {
     "the filter": (),
     "true flow bias": ("flow_bias",),
+    "true flow bias at each sighting's capture": ("flow_bias_at_sightings",),
     "true heading": ("heading",),
     "true pose (position, heading, flow bias)": ("position", "heading", "flow_bias"),
 }

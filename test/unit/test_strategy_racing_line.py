@@ -255,11 +255,34 @@ def test_the_truth_arms_of_the_offline_loop():
     assert r.estimate_error_m is not None and r.estimate_error_m < 0.01, r.estimate_error_m
     free = fly_offline("three_gates.yaml", "racing_line", timeout_s=4.0)
     assert free.estimate_error_m > 2 * r.estimate_error_m
-    with pytest.raises(ValueError, match="each one of position, heading, flow_bias"):
+    with pytest.raises(ValueError, match="each one of position, heading, flow_bias, "
+                       "flow_bias_at_sightings"):
         fly_offline("three_gates.yaml", "racing_line", truth_in_estimate=("velocity",))
     with pytest.raises(ValueError, match="drone_frame keeps no pose estimate"):
         fly_offline("three_gates.yaml", "drone_frame", timeout_s=1.0,
                     truth_in_estimate=("position",))
+
+
+def test_the_bias_known_at_each_sighting_lies_between_the_filter_and_the_truth():
+    """flow_bias_at_sightings: the capture's bias at each gate frame, carried by the filter.
+
+    The best a filter that learns the bias from sightings could know: closer to the truth than
+    what the filter learns, and further than the truth imposed at every step (between
+    sightings the bias wanders on). Artificial light, where the drift is 2.5x.
+    """
+    from race_control.offline import fly_offline
+
+    def bias_error_rms(arm: tuple[str, ...]) -> float:
+        r = fly_offline("three_gates.yaml", "racing_line", timeout_s=4.0, lighting="artificial",
+                        truth_in_estimate=arm)
+        fb = np.array(r.flow_bias)   # t, true x, y, estimated x, y (world)
+        assert len(fb) > 60
+        return float(np.sqrt(((fb[:, 1:3] - fb[:, 3:5]) ** 2).sum(axis=1).mean()))
+
+    free = bias_error_rms(())
+    seen = bias_error_rms(("flow_bias_at_sightings",))
+    every_step = bias_error_rms(("flow_bias",))
+    assert every_step < seen < 0.75 * free, (every_step, seen, free)
 
 
 def test_the_command_asks_for_the_flow_bias_too(track):

@@ -10,6 +10,7 @@ processes in between.
 from __future__ import annotations
 
 import argparse
+from collections import deque
 from dataclasses import dataclass, field, replace
 import hashlib
 import json
@@ -130,23 +131,47 @@ class OfflineResult:
         return "timeout" if self.timed_out else "done"
 
 
-TRUTH_PARTS = ("position", "heading", "flow_bias")
+TRUTH_PARTS = ("position", "heading", "flow_bias", "flow_bias_at_sightings")
+# flow_bias_at_sightings: the body flow bias of the capture instant, imposed when a frame that
+# shows a gate arrives, the filter carrying it on its own between: the best any filter that
+# learns the bias from sightings could know (flow_bias is the truth at every step, which no
+# filter can know in a blind stretch)
 
 
-def _impose_truth(strategy, world, parts: tuple[str, ...]) -> None:
-    """Replace `parts` of the strategy's pose estimate by the sim's truth of this instant."""
+def _impose_truth(strategy, world, parts: tuple[str, ...],
+                  seen_bias_body: np.ndarray | None = None) -> None:
+    """Replace `parts` of the strategy's pose estimate by the sim's truth of this instant.
+
+    seen_bias_body: for flow_bias_at_sightings, the body bias at the capture of a frame that
+    showed a gate and arrived this step (None: none did).
+    """
     est = getattr(strategy, "estimate", None)
     if est is None:
         raise ValueError(f"truth_in_estimate: {strategy.name} keeps no pose estimate")
     if not est.initialised:
         return
+    bias = world.dynamics.velocity_bias_world if "flow_bias" in parts else None
+    if bias is None and seen_bias_body is not None:
+        yaw = world.state.yaw_rad   # the bias belongs to the body: where it points now
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        bias = np.array([c * seen_bias_body[0] - s_ * seen_bias_body[1],
+                         s_ * seen_bias_body[0] + c * seen_bias_body[1]])
+    parts_now = [p for p in parts if p in ("position", "heading")]
+    if not parts_now and bias is None:
+        return
     est.predict(world.t)
     est.impose(
         position_m=world.state.position if "position" in parts else None,
         yaw_rad=world.state.yaw_rad if "heading" in parts else None,
-        flow_bias_world_mps=(world.dynamics.velocity_bias_world if "flow_bias" in parts
-                             else None),
+        flow_bias_world_mps=bias,
     )
+
+
+def _body_bias(world) -> np.ndarray:
+    """Return the sim's flow bias (estimate minus truth) of this instant in body axes."""
+    b, yaw = world.dynamics.velocity_bias_world, world.state.yaw_rad
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([c * b[0] + s * b[1], -s * b[0] + c * b[1]])
 
 
 def fly_offline(
@@ -232,6 +257,7 @@ def fly_offline(
     next_telemetry_t = 0.0
     pitch, offset = float(values["camera_pitch_rad"]), float(values["camera_offset_m"])
     wall0 = time.monotonic()
+    bias_log: deque[tuple[float, np.ndarray]] = deque()  # flow_bias_at_sightings: (t, body bias)
     world.takeoff()
     dt = 1.0 / rate_hz
     while world.t < 6.0 and world.state.status != "flying":
@@ -245,6 +271,11 @@ def fly_offline(
             next_telemetry_t = world.t + telemetry_period
             s.on_telemetry(telemetry_from_state(world.tello_state(), world.t))
         gate = None
+        seen_bias = None
+        if "flow_bias_at_sightings" in truth:
+            bias_log.append((world.t, _body_bias(world)))
+            while len(bias_log) > 2 and bias_log[1][0] <= world.t - 2.0:
+                bias_log.popleft()
         for frame in world.pop_frames():
             if frame.image is None:
                 continue
@@ -258,12 +289,15 @@ def fly_offline(
                     pitch,
                     offset,
                 )
+                if "flow_bias_at_sightings" in truth:
+                    seen_bias = next((b for t, b in reversed(bias_log)
+                                      if t <= frame.capture_s), bias_log[0][1])
                 if record_observations:
                     out.observations.append((gate, np.array(frame.pose[0], float),
                                              float(frame.pose[1])))
         judged = getattr(s, "last_sighting", None)
         if truth:
-            _impose_truth(s, world, truth)
+            _impose_truth(s, world, truth, seen_bias)
         cmd = s.step(gate, world.t)
         seen = getattr(s, "last_sighting", None)
         if seen is not None and seen is not judged:
@@ -322,7 +356,9 @@ def main(argv: list[str] | None = None) -> int:
                    "(racing_line)")
     p.add_argument("--truth-in-estimate", default="",
                    help="comma-separated parts of racing_line's estimate the sim's truth "
-                   f"replaces every step: {', '.join(TRUTH_PARTS)} (what each costs)")
+                   f"replaces every step: {', '.join(TRUTH_PARTS)} (what each costs; "
+                   "flow_bias_at_sightings: the bias of a gate frame's capture, when it "
+                   "arrives)")
     a = p.parse_args(argv)
     truth = tuple(t for t in a.truth_in_estimate.split(",") if t)
     r = fly_offline(
