@@ -191,7 +191,8 @@
     racing_line.cross_track_gain: 1.0
     # this fraction of the estimated flow bias is added to the command (the Tello flies its
     # biased velocity estimate to the command; 0: the cross-track term alone pulls the drone
-    # back, behind by bias / cross_track_gain)
+    # back, behind by bias / cross_track_gain; with the true bias, 1 gains 13 points of gates
+    # in artificial light, with the filter's none)
     racing_line.bias_feedforward: 0.0
     # steer from where the drone will be this much later, when the command acts: the rc path's
     # dead time + part of its lag
@@ -294,8 +295,8 @@
     # fuse a sighting at its capture instant: go back to the filter's state then, update, and
     # dead-reckon again on the telemetry since (exact; it learns a wandering flow bias the
     # default cannot). Off: the innovation of then corrects the state of now with the
-    # covariance of now (measured under real: on, daylight 83.8 -> 96.2 % of gates, but slower
-    # laps; not yet the default)
+    # covariance of now (measured under real, 20 seeds: on, the same gates within the noise and
+    # slower laps; so not the default)
     racing_line.rewind_sightings: false
     # path: straight flight either side of a gate's centre
     racing_line.straight_m: 0.6

@@ -163,8 +163,8 @@ class EstimatorConfig:
         False, "fuse a sighting at its capture instant: go back to the filter's state then, "
         "update, and dead-reckon again on the telemetry since (exact; it learns a wandering "
         "flow bias the default cannot). Off: the innovation of then corrects the state of "
-        "now with the covariance of now (measured under real: on, daylight 83.8 -> 96.2 % "
-        "of gates, but slower laps; not yet the default)")
+        "now with the covariance of now (measured under real, 20 seeds: on, the same "
+        "gates within the noise and slower laps; so not the default)")
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""

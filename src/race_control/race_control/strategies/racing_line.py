@@ -73,7 +73,8 @@ class RacingLineConfig:
     bias_feedforward: float = param(
         0.0, "this fraction of the estimated flow bias is added to the command (the Tello "
         "flies its biased velocity estimate to the command; 0: the cross-track term alone "
-        "pulls the drone back, behind by bias / cross_track_gain)", (0.0, 1.0))
+        "pulls the drone back, behind by bias / cross_track_gain; with the true bias, 1 "
+        "gains 13 points of gates in artificial light, with the filter's none)", (0.0, 1.0))
     lead_s: float = param(
         0.4, "steer from where the drone will be this much later, when the command acts: the "
         "rc path's dead time + part of its lag", (0.0, 5.0))
