@@ -29,7 +29,7 @@ from tello_common.stamps import seconds_from_stamp
 REPO = Path(__file__).resolve().parents[2]
 
 
-def free_udp_port(ip: str = "127.0.0.1") -> int:
+def free_udp_port(ip: str = "127.0.0.1", taken: tuple[int, ...] = ()) -> int:
     """Return a port free on `ip` right now.
 
     It comes from a random range, so concurrent runs reuse ports less. The range lies above
@@ -39,6 +39,8 @@ def free_udp_port(ip: str = "127.0.0.1") -> int:
     """
     for _ in range(200):
         port = random.randint(61000, 65500)
+        if port in taken:   # free now, but another role of the same link will bind it
+            continue
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             try:
                 s.bind((ip, port))
@@ -60,9 +62,12 @@ class Link:
 
     @classmethod
     def allocate(cls, drone_ip: str = "127.0.0.1") -> "Link":
-        return cls(
-            drone_ip, free_udp_port(drone_ip), free_udp_port(), free_udp_port(), free_udp_port()
-        )
+        # four distinct ports: drawn alone, two could coincide, and the emulator's command
+        # port then finds the test's state or video socket on it ("Address already in use")
+        ports: list[int] = []
+        for ip in (drone_ip, "127.0.0.1", "127.0.0.1", "127.0.0.1"):
+            ports.append(free_udp_port(ip, tuple(ports)))
+        return cls(drone_ip, *ports)
 
     def driver_params(self, **extra) -> dict:
         return {

@@ -164,6 +164,7 @@ def test_the_faults_on_the_wire(tmp_path):
         def ask(text: str, timeout_s: float) -> str:
             deadline = time.monotonic() + timeout_s
             while time.monotonic() < deadline:  # the emulator may still be starting
+                assert emulator.alive(), f"the emulator exited: {emulator.log_text()[-1000:]}"
                 command.sendto(text.encode(), drone)
                 command.settimeout(1.0)
                 try:
