@@ -23,6 +23,7 @@ import numpy as np
 
 from .cli import _kv
 from .estimate_error import median_error_m
+from .estimator import rot2
 
 #: sim seconds the referee gets to see the last pass once the strategy is done (as race.py)
 DONE_GRACE_S = 1.0
@@ -152,12 +153,9 @@ def _impose_truth(strategy, world, parts: tuple[str, ...],
         return
     bias = world.dynamics.velocity_bias_world if "flow_bias" in parts else None
     if bias is None and seen_bias_body is not None:
-        yaw = world.state.yaw_rad   # the bias belongs to the body: where it points now
-        c, s_ = math.cos(yaw), math.sin(yaw)
-        bias = np.array([c * seen_bias_body[0] - s_ * seen_bias_body[1],
-                         s_ * seen_bias_body[0] + c * seen_bias_body[1]])
-    parts_now = [p for p in parts if p in ("position", "heading")]
-    if not parts_now and bias is None:
+        # the bias belongs to the body: in the world it points where the body does now
+        bias = rot2(world.state.yaw_rad) @ seen_bias_body
+    if bias is None and "position" not in parts and "heading" not in parts:
         return
     est.predict(world.t)
     est.impose(
@@ -169,9 +167,7 @@ def _impose_truth(strategy, world, parts: tuple[str, ...],
 
 def _body_bias(world) -> np.ndarray:
     """Return the sim's flow bias (estimate minus truth) of this instant in body axes."""
-    b, yaw = world.dynamics.velocity_bias_world, world.state.yaw_rad
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([c * b[0] + s * b[1], -s * b[0] + c * b[1]])
+    return rot2(world.state.yaw_rad).T @ world.dynamics.velocity_bias_world[:2]
 
 
 def fly_offline(
