@@ -92,7 +92,7 @@
     # how slowly the bias wanders (correlation time) [read-only]
     drift_correlation_s: 2.0
     # bias factor in artificial light (poor floor texture, worse flow) [read-only]
-    drift_artificial_factor: 2.5
+    drift_artificial_factor: 1.25
     # battery at start [read-only]
     battery_start_pct: 100.0
     # drain while flying (~13 min on a full pack) [read-only]
@@ -176,8 +176,9 @@
     realism.drift_correlation_s: 2.0
     # how slowly the gyro bias wanders [read-only]
     realism.drift_yaw_correlation_s: 10.0
-    # drift std factor in artificial light (dim: noisier flow) [read-only]
-    realism.drift_artificial_factor: 2.5
+    # drift std factor in artificial light (dim: noisier flow; 1.25: the harshest the paper's
+    # Table III allows) [read-only]
+    realism.drift_artificial_factor: 1.25
     # 1 = rich floor texture; a gym floor is plainer than our render [read-only]
     realism.floor_texture: 0.7
     # drift factor 1 + gain * (1 - floor_texture) [read-only]

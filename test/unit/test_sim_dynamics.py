@@ -231,7 +231,10 @@ def test_drift_grows_with_speed_and_in_artificial_light():
     fast = _mean_drift(80, "daylight")
     dark = _mean_drift(80, "artificial")
     assert fast > 1.8 * slow, (slow, fast)
-    assert dark > 1.8 * fast, (fast, dark)
+    # the same draws, the dim light's factor (1.25: calibrated against the paper's Table III)
+    factor = DynamicsConfig().drift_artificial_factor
+    assert factor > 1.2
+    assert dark / fast == pytest.approx(factor, rel=0.05), (fast, dark)
     # the size matters to a racer: a few cm over 4 s at 0.8 m/s in daylight, more under lamps
     assert 0.02 < fast < 0.2 and dark < 0.5, (fast, dark)
 

@@ -313,7 +313,11 @@ def test_drift_in_x_y_z_and_yaw_worse_in_artificial_light():
         dark.append(np.hypot(dp[0], dp[1]))
     day = np.array(day)
     assert np.all(day[:, 1] > 1e-4) and np.all(day[:, 2] > 1e-4)  # z and yaw drift now
-    assert np.mean(dark) > 1.5 * np.mean(day[:, 0])
+    # the same draws, the dim light's std factor (calibrated against the paper's Table III)
+    assert realism.drift_artificial_factor > 1.2
+    assert np.mean(dark) / np.mean(day[:, 0]) == pytest.approx(
+        realism.drift_artificial_factor, rel=0.1
+    )
     _, dp, dyaw = hover_drift(IDEAL, "daylight")
     assert dp[2] == 0.0 and dyaw == 0.0  # the ideal world: none
 

@@ -268,7 +268,7 @@ def test_the_bias_known_at_each_sighting_lies_between_the_filter_and_the_truth()
 
     The best a filter that learns the bias from sightings could know: closer to the truth than
     what the filter learns, and further than the truth imposed at every step (between
-    sightings the bias wanders on). Artificial light, where the drift is 2.5x.
+    sightings the bias wanders on). Artificial light, where the drift is larger.
     """
     from race_control.offline import fly_offline
 

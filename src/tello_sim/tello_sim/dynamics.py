@@ -86,8 +86,9 @@ class DynamicsConfig:
     drift_correlation_s: float = param(
         2.0, "how slowly the bias wanders (correlation time)", (0.01, 600.0)
     )
+    # the realistic preset's value (tello_sim.reality), so the kind world is no harsher
     drift_artificial_factor: float = param(
-        2.5, "bias factor in artificial light (poor floor texture, worse flow)", (1.0, 100.0)
+        1.25, "bias factor in artificial light (poor floor texture, worse flow)", (1.0, 100.0)
     )
     battery_start_pct: float = param(100.0, "battery at start", (1.0, 100.0))
     battery_drain_pct_per_min: float = param(

@@ -113,8 +113,15 @@ class RealismConfig:
                                        (0.001, 1000.0))
     drift_yaw_correlation_s: float = param(10.0, "how slowly the gyro bias wanders",
                                            (0.001, 10000.0))
-    drift_artificial_factor: float = param(2.5, "drift std factor in artificial light (dim: "
-                                           "noisier flow)", (0.0, 100.0))
+    # 1.25, not the 2.5 first assumed, from the paper's Table III: dim light cost its two
+    # strategies 6 points of gates on average (drone_frame +8, gate_frame -21; 95 % CI about -17
+    # to +4). Our ports under real lose 27 points at 2.5 (drone_frame -37, gate_frame -17),
+    # 13 at 1.25 and 3 at 1.0 (README, "The dim-light drift"); 1.25 is the harshest value the
+    # paper allows. At 2.5 the paper's 24 of 24 drone_frame gates had a 0.2 % chance from the
+    # flow bias alone (test_drift_calibration.py).
+    drift_artificial_factor: float = param(1.25, "drift std factor in artificial light (dim: "
+                                           "noisier flow; 1.25: the harshest the paper's "
+                                           "Table III allows)", (0.0, 100.0))
     floor_texture: float = param(0.7, "1 = rich floor texture; a gym floor is plainer than "
                                  "our render", (0.0, 1.0))
     floor_texture_gain: float = param(1.0, "drift factor 1 + gain * (1 - floor_texture)",
