@@ -209,6 +209,14 @@
     racing_line.yaw_rate_max_radps: 1.2
     # heading along the gate's normal for the last this before it (else at the gate)
     racing_line.align_m: 0.6
+    # head for the gate's marker, not its centre: aiming at the centre from the marker's side
+    # turned the marker out of the view ~0.9 m before the gate (1.7 s blind)
+    racing_line.aim_at_marker: true
+    # within align_m, turn no further toward the normal than leaves the marker this far off the
+    # nose (the view's half-width is ~27 deg; 0: along the normal)
+    racing_line.marker_bearing_max_deg: 20.0
+    # ... until this far before the gate (closer, the marker is below the view)
+    racing_line.marker_hold_m: 0.35
     # fly_through for the last this before a gate: the detector also looks for the next one,
     # and a strategy switch waits
     racing_line.pass_zone_m: 0.7
@@ -292,6 +300,10 @@
     racing_line.rc_gain_memory: 0.9
     # how much past it keeps (> latency_max_s)
     racing_line.history_s: 1.0
+    # at each state message, turn the heading by what the Tello's yaw turned since the last,
+    # not by the previous interval's rate (that lagged one interval, 0.1 s: 3 deg at 30 deg/s,
+    # 10 cm across a gate 2 m away)
+    racing_line.yaw_at_telemetry: true
     # fuse a sighting at its capture instant: go back to the filter's state then, update, and
     # dead-reckon again on the telemetry since (exact; it learns a wandering flow bias the
     # default cannot). Off: the innovation of then corrects the state of now with the

@@ -306,3 +306,37 @@ def test_the_command_asks_for_the_flow_bias_too(track):
         cmds[ff] = np.array([cmd.forward_mps, cmd.left_mps])
     assert cmds[1.0] - cmds[0.0] == pytest.approx(np.array([0.05, 0.12]) / 0.8, abs=1e-9)
     assert cmds[0.5] - cmds[0.0] == pytest.approx(np.array([0.05, 0.12]) / 1.6, abs=1e-9)
+
+
+def test_the_camera_stays_on_the_gates_marker(track):
+    """aim_at_marker, marker_bearing_max_deg: the nose on the marker, not the gate's centre.
+
+    Aiming at the centre from the marker's side of a gate turned the marker (0.19 m beside the
+    centre) out of the 27 deg half-view ~0.9 m before the gate in the realistic sim, and the
+    drone flew the rest blind. Gate 0 of three_gates: centre (2.0, 0.2, 1.0), yaw 0, marker
+    0.19 m to its right (y = 0.01).
+    """
+    def yaw_rate(position, yaw_deg, **params):
+        s = make_strategy("racing_line", {**PARAMS, **{f"racing_line.{k}": v
+                                                         for k, v in params.items()}},
+                          gates_total=3)
+        s.set_course(Course.from_track(track))
+        s.reset(0.0)
+        s.estimate.impose(position_m=position, yaw_rad=math.radians(yaw_deg))
+        return s.step(None, 0.0).yaw_rate_radps
+
+    far = [0.8, -0.5, 1.0]                          # 1.2 m before it, 0.7 m to its right
+    on_marker = math.degrees(math.atan2(0.01 + 0.5, 1.2))
+    on_centre = math.degrees(math.atan2(0.2 + 0.5, 1.2))
+    assert abs(yaw_rate(far, on_marker)) < 0.01
+    assert yaw_rate(far, on_marker, aim_at_marker=False) == pytest.approx(
+        1.2 * math.radians(on_centre - on_marker), abs=0.01)
+    # within align_m (0.6 m): toward the normal, but the marker no more than 20 deg off the nose
+    near = [1.5, -0.2, 1.0]                         # 0.5 m before it, the marker 22.8 deg left
+    held = math.degrees(math.atan2(0.21, 0.5)) - 20.0
+    assert abs(yaw_rate(near, held)) < 0.01
+    assert abs(yaw_rate(near, 0.0, marker_bearing_max_deg=0.0)) < 0.01   # along the normal
+    assert abs(yaw_rate([1.75, -0.2, 1.0], 0.0)) < 0.01       # past marker_hold_m: the normal
+    with pytest.raises(ValueError, match="marker_bearing_max_deg"):
+        make_strategy("racing_line", {**PARAMS, "racing_line.marker_bearing_max_deg": 60.0},
+                      gates_total=3)

@@ -13,8 +13,9 @@ enters and leaves every gate along its normal (race_control.planner) and tracks 
   the drone flies the commands already sent, through a `response_time_s` lag; the rest at
   the velocity that leaves it with),
   plus `cross_track_gain` times the distance off the path, toward it;
-- heading: at the next gate (its marker keeps the estimate fresh), along its normal for the
-  last `align_m` before it;
+- heading: at the next gate's marker (`aim_at_marker`; what keeps the estimate fresh), along
+  the gate's normal for the last `align_m` before it, but not so far off the marker that it
+  leaves the view (`marker_bearing_max_deg`) until `marker_hold_m` before the gate;
 - re-planned from the estimate when a sighting moves it by more than `replan_correction_m`
   or the drone is `replan_offset_m` off the path;
 - a gate counts when the estimate is `pass_margin_m` past its plane.
@@ -91,6 +92,15 @@ class RacingLineConfig:
     align_m: float = param(
         0.6, "heading along the gate's normal for the last this before it (else at the gate)",
         DISTANCE)
+    aim_at_marker: bool = param(
+        True, "head for the gate's marker, not its centre: aiming at the centre from the "
+        "marker's side turned the marker out of the view ~0.9 m before the gate (1.7 s blind)")
+    marker_bearing_max_deg: float = param(
+        20.0, "within align_m, turn no further toward the normal than leaves the marker this "
+        "far off the nose (the view's half-width is ~27 deg; 0: along the normal)", (0.0, 45.0))
+    marker_hold_m: float = param(
+        0.35, "... until this far before the gate (closer, the marker is below the view)",
+        DISTANCE)
     pass_zone_m: float = param(
         0.7, "fly_through for the last this before a gate: the detector also looks for the "
         "next one, and a strategy switch waits", DISTANCE)
@@ -130,7 +140,8 @@ class RacingLineConfig:
             raise ValueError(f"dead_time_s ({self.dead_time_s}) is part of lead_s "
                              f"({self.lead_s}) and must not exceed it")
         for name in ("lookahead_time_s", "lead_s", "dead_time_s", "align_m", "pass_margin_m",
-                     "cross_track_gain", "replan_correction_m"):
+                     "cross_track_gain", "replan_correction_m", "marker_bearing_max_deg",
+                     "marker_hold_m"):
             require_positive(name, getattr(self, name), allow_zero=True)
         if self.max_speed_mps > MAX_SPEED_MPS * 1.5:
             raise ValueError(f"max_speed_mps must be <= {MAX_SPEED_MPS * 1.5}, "
@@ -154,6 +165,8 @@ class Course:
     start_yaw_rad: float
     gates: tuple[GatePose, ...]
     inner_half_m: tuple[float, ...]     # half the opening of each gate
+    #: each gate's marker centre (world), None for a gate without one
+    markers_m: tuple[np.ndarray | None, ...] = ()
 
     @classmethod
     def from_track(cls, track) -> "Course":
@@ -161,7 +174,9 @@ class Course:
         return cls(np.asarray(track.start_position, float), float(track.start_yaw_rad),
                    tuple(GatePose(np.asarray(g.position, float), float(g.yaw_rad))
                          for g in track.gates),
-                   tuple(float(g.inner_half) for g in track.gates))
+                   tuple(float(g.inner_half) for g in track.gates),
+                   tuple(np.asarray(g.marker_center, float) if g.has_marker else None
+                         for g in track.gates))
 
 
 class RacingLineStrategy(PhasedStrategy):
@@ -322,12 +337,7 @@ class RacingLineStrategy(PhasedStrategy):
         v_world = v_world + cfg.cross_track_gain * off
         self._enter("fly_through" if -cfg.pass_zone_m <= along < cfg.pass_margin_m
                     else "approach", now_s)
-        # heading: at the gate's centre, along its normal close to it
-        if -cfg.align_m <= along:
-            want = g.yaw_rad
-        else:
-            to_gate = g.position_m[:2] - p[:2]
-            want = math.atan2(to_gate[1], to_gate[0])
+        want = self._heading(k, p, along)
         yaw_rate = cfg.yaw_gain * wrap(want - est.yaw_rad)
         yaw_rate = max(-cfg.yaw_rate_max_radps, min(cfg.yaw_rate_max_radps, yaw_rate))
         # the Tello holds its flow estimate (true + bias) at the command: ask for the bias too
@@ -335,6 +345,26 @@ class RacingLineStrategy(PhasedStrategy):
         gain = max(est.rc_gain, 0.3)
         return VelocityCommand(forward_mps=float(body[0]) / gain, left_mps=float(body[1]) / gain,
                                up_mps=float(v_world[2]) / gain, yaw_rate_radps=yaw_rate)
+
+    def _heading(self, k: int, p: np.ndarray, along: float) -> float:
+        """Return the yaw to hold: the camera on gate k's marker, its normal near it."""
+        cfg = self.config
+        g = self.course.gates[k]
+        marker = self.course.markers_m[k] if k < len(self.course.markers_m) else None
+        aim = marker if cfg.aim_at_marker and marker is not None else g.position_m
+        to_aim = aim[:2] - p[:2]
+        at_aim = math.atan2(to_aim[1], to_aim[0])
+        if along < -cfg.align_m:
+            return at_aim
+        want = g.yaw_rad
+        keep = cfg.marker_bearing_max_deg > 0 and along < -cfg.marker_hold_m
+        if marker is not None and keep:
+            # the Tello flies sideways as well as forward: the nose can stay on the marker
+            limit = math.radians(cfg.marker_bearing_max_deg)
+            off = wrap(want - at_aim)
+            if abs(off) > limit:
+                want = at_aim + math.copysign(limit, off)
+        return want
 
     def _ahead(self, p: np.ndarray, v: np.ndarray, now_s: float) -> np.ndarray:
         """Where the drone will be `lead_s` from now, when a command sent now acts.
