@@ -301,3 +301,28 @@ def test_a_rejected_late_sighting_leaves_the_filter_as_it_was():
     far = GateObservation(stamp_s=t, position_m=np.array([1.0, 1.5, 0.0]), yaw_rad=0.0)
     assert not est.on_gate(far, GATES, prefer=0).accepted
     assert est.t == t and np.array_equal(est.x, x) and np.array_equal(est.P, p_cov)
+
+
+def test_the_heading_follows_the_tellos_yaw_through_a_turn_without_lag():
+    """yaw_at_telemetry: at each state message the heading has turned as far as the Tello's.
+
+    A hover, then a turn that speeds up to 60 deg/s and stops; no sightings. The old filter
+    turned at the previous interval's rate and lagged by one 0.1 s interval: 3 deg at 30 deg/s,
+    which a gate 2 m away turns into 10 cm across it (the realistic races' weave).
+    """
+    def rate(t: float) -> float:
+        return 0.0 if t < 0.5 else min(math.radians(60.0), math.radians(30.0) * (t - 0.5))
+
+    def worst_lag_deg(on: bool) -> float:
+        est = PoseEstimator(EstimatorConfig(yaw_at_telemetry=on))
+        est.reset(0.0, [0.0, 0.0, 1.0], 0.0)
+        yaw, worst = 0.0, 0.0
+        for k in range(1, 31):                          # 3 s of 10 Hz telemetry
+            t = 0.1 * k
+            yaw += 0.1 * rate(t)
+            est.on_telemetry(Telemetry(t, np.zeros(3), yaw, height_m=1.0))
+            worst = max(worst, abs(math.degrees(wrap(est.yaw_rad - yaw))))
+        return worst
+
+    assert worst_lag_deg(True) < 1e-6
+    assert worst_lag_deg(False) > 2.5

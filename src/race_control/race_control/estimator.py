@@ -159,6 +159,10 @@ class EstimatorConfig:
     rc_gain_memory: float = param(0.9, "rc gain estimate: weight of its running mean",
                                   (0.0, 1.0))
     history_s: float = param(1.0, "how much past it keeps (> latency_max_s)", (0.0, 10.0))
+    yaw_at_telemetry: bool = param(
+        True, "at each state message, turn the heading by what the Tello's yaw turned since the "
+        "last, not by the previous interval's rate (that lagged one interval, 0.1 s: 3 deg "
+        "at 30 deg/s, 10 cm across a gate 2 m away)")
     rewind_sightings: bool = param(
         False, "fuse a sighting at its capture instant: go back to the filter's state then, "
         "update, and dead-reckon again on the telemetry since (exact; it learns a wandering "
@@ -458,7 +462,12 @@ class PoseEstimator:
             self.predict(tel.stamp_s)
         prev = self._telemetry
         if prev is not None and tel.stamp_s > prev.stamp_s:
-            self._yaw_rate = wrap(tel.yaw_rad - prev.yaw_rad) / (tel.stamp_s - prev.stamp_s)
+            interval = tel.stamp_s - prev.stamp_s
+            turned = wrap(tel.yaw_rad - prev.yaw_rad)
+            if self.config.yaw_at_telemetry and interval <= self.config.telemetry_timeout_s:
+                # the prediction since prev turned at the rate of the interval before it
+                self.x[YAW] = wrap(self.x[YAW] + turned - self._yaw_rate * interval)
+            self._yaw_rate = turned / interval
         self._telemetry = tel
         if self.t is not None and tel.height_m is not None and math.isfinite(tel.height_m):
             h_jac = np.zeros((1, N_STATE))
