@@ -28,6 +28,14 @@ from tello_common.frames import rot_2d, wrap_angle
 from tello_common.params import param
 from tello_common.rc_mapping import HOVER, rc_to_twist, RcCommand, RcMapping
 
+# The optical-flow bias both worlds draw (tello_sim.reality's realistic preset takes these as
+# its defaults too, so the kind world is never harsher than the real one): its std at hover,
+# per m/s of speed, and the factor in artificial light (1.25: calibrated against the paper's
+# Table III, see reality.RealismConfig.drift_artificial_factor)
+FLOW_BIAS_HOVER_MPS = 0.01
+FLOW_BIAS_PER_MPS = 0.05
+DIM_LIGHT_DRIFT_FACTOR = 1.25
+
 GRAVITY_MPS2 = 9.81
 TAU = (0.01, 10.0)  # parameter range of the response time constants, s
 STATUSES = ("landed", "taking_off", "flying", "landing", "emergency", "crashed")
@@ -80,15 +88,17 @@ class DynamicsConfig:
     )
     # optical-flow velocity-estimate bias: stationary std = (hover + gain * speed) * light factor
     drift_hover_mps: float = param(
-        0.01, "optical-flow velocity bias std at hover (Ornstein-Uhlenbeck)", (0.0, 1.0)
+        FLOW_BIAS_HOVER_MPS, "optical-flow velocity bias std at hover (Ornstein-Uhlenbeck)",
+        (0.0, 1.0)
     )
-    drift_speed_gain: float = param(0.05, "... plus this per m/s of horizontal speed", (0.0, 1.0))
+    drift_speed_gain: float = param(FLOW_BIAS_PER_MPS, "... plus this per m/s of horizontal "
+                                    "speed", (0.0, 1.0))
     drift_correlation_s: float = param(
         2.0, "how slowly the bias wanders (correlation time)", (0.01, 600.0)
     )
-    # the realistic preset's value (tello_sim.reality), so the kind world is no harsher
     drift_artificial_factor: float = param(
-        1.25, "bias factor in artificial light (poor floor texture, worse flow)", (1.0, 100.0)
+        DIM_LIGHT_DRIFT_FACTOR, "bias factor in artificial light (poor floor texture, worse "
+        "flow)", (1.0, 100.0)
     )
     battery_start_pct: float = param(100.0, "battery at start", (1.0, 100.0))
     battery_drain_pct_per_min: float = param(

@@ -25,6 +25,8 @@ import numpy as np
 from tello_common.calibration import CameraCalibration
 from tello_common.params import check_values, ConfigError, param, specs_from_dataclass
 
+from .dynamics import DIM_LIGHT_DRIFT_FACTOR, FLOW_BIAS_HOVER_MPS, FLOW_BIAS_PER_MPS
+
 PRESETS = ("ideal", "real")
 
 #: the second published Tello 960x720 calibration (the tello_ros driver's), beside the paper's
@@ -100,9 +102,10 @@ class RealismConfig:
                                       "tumbles); false: counted only")
     # --- drift (optical flow, gyro, height) --------------------------------------------------
     drift: bool = param(True, "x/y/z/yaw drift as below; false: DynamicsConfig's mild xy drift")
-    drift_xy_hover_mps: float = param(0.01, "flow bias std at hover, m/s", (0.0, 5.0))
-    drift_xy_speed_gain: float = param(0.05, "flow bias std per m/s of speed (the floor "
-                                       "blurs)", (0.0, 5.0))
+    drift_xy_hover_mps: float = param(FLOW_BIAS_HOVER_MPS, "flow bias std at hover, m/s",
+                                      (0.0, 5.0))
+    drift_xy_speed_gain: float = param(FLOW_BIAS_PER_MPS, "flow bias std per m/s of speed "
+                                       "(the floor blurs)", (0.0, 5.0))
     drift_z_hover_mps: float = param(0.005, "height-rate bias std (ToF + baro: small, not "
                                      "zero)", (0.0, 5.0))
     drift_z_speed_gain: float = param(0.01, "height-rate bias std per m/s of climb",
@@ -119,9 +122,9 @@ class RealismConfig:
     # 13 at 1.25 and 3 at 1.0 (README, "The dim-light drift"); 1.25 is the harshest value the
     # paper allows. At 2.5 the paper's 24 of 24 drone_frame gates had a 0.2 % chance from the
     # flow bias alone (test_drift_calibration.py).
-    drift_artificial_factor: float = param(1.25, "drift std factor in artificial light (dim: "
-                                           "noisier flow; 1.25: the harshest the paper's "
-                                           "Table III allows)", (0.0, 100.0))
+    drift_artificial_factor: float = param(
+        DIM_LIGHT_DRIFT_FACTOR, "drift std factor in artificial light (dim: noisier flow; "
+        "1.25: the harshest the paper's Table III allows)", (0.0, 100.0))
     floor_texture: float = param(0.7, "1 = rich floor texture; a gym floor is plainer than "
                                  "our render", (0.0, 1.0))
     floor_texture_gain: float = param(1.0, "drift factor 1 + gain * (1 - floor_texture)",
