@@ -166,7 +166,7 @@ class Course:
     gates: tuple[GatePose, ...]
     inner_half_m: tuple[float, ...]     # half the opening of each gate
     #: each gate's marker centre (world), None for a gate without one
-    markers_m: tuple[np.ndarray | None, ...] = ()
+    markers_m: tuple[np.ndarray | None, ...]
 
     @classmethod
     def from_track(cls, track) -> "Course":
@@ -350,7 +350,7 @@ class RacingLineStrategy(PhasedStrategy):
         """Return the yaw to hold: the camera on gate k's marker, its normal near it."""
         cfg = self.config
         g = self.course.gates[k]
-        marker = self.course.markers_m[k] if k < len(self.course.markers_m) else None
+        marker = self.course.markers_m[k]
         aim = marker if cfg.aim_at_marker and marker is not None else g.position_m
         to_aim = aim[:2] - p[:2]
         at_aim = math.atan2(to_aim[1], to_aim[0])
