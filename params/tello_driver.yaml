@@ -32,6 +32,10 @@
     # SCHED_RR priority of the rc stream thread, so it keeps its rate on a busy machine (needs
     # CAP_SYS_NICE, else a warning); 0 = normal priority [read-only]
     rc_realtime_priority: 1
+    # run the rc stream in a child process with its own GIL, so no thread of the driver (video,
+    # a cmd_vel flood) can delay a tick, and the child lands the drone if the driver dies;
+    # false = a thread in the driver [read-only]
+    rc_own_process: true
     # no cmd_vel this long while flying -> land; 0 = off [read-only]
     controller_timeout_s: 5.0
     # battery at or below this while flying -> land; 0 = off [read-only]

@@ -175,12 +175,58 @@ def test_cmd_vel_flood_on_busy_cores_keeps_rc_rate_and_hover_contract(
     )
     assert achieved_hz >= 0.8 * flood_hz, "the test did not flood"
     assert rate_hz >= 0.9 * rc_rate_hz
-    assert gaps.max() <= 2.0 / rc_rate_hz
+    # no tick lost nor even half a period late: the stream's own process (rc_process) does not
+    # share the GIL with the flood (in the driver it left 36-73 ms gaps here, 2 runs in 5 > 66)
+    assert gaps.max() <= 1.5 / rc_rate_hz
     assert not hovers_during, "a hover while cmd_vel kept coming"
     assert all(text == "rc 0 30 0 0" for _, text in window)
     assert hover_delay_s <= 0.3
     result = probe.call(Trigger, "/tello/land", timeout_s=30.0)
     assert result.success, result.message
+
+
+def test_a_killed_driver_still_hovers_and_lands_the_drone(tmp_path, ros_env, probe, processes):
+    """Kill the driver with SIGKILL mid-flight: the drone hovers and lands.
+
+    The OOM killer or a segfault in a C extension: no shutdown code of the driver runs, but its
+    rc stream process sees the pipe close and sends rc 0 0 0 0 and land.
+    """
+    link = Link.allocate()
+    processes.append(start_emulator(link, tmp_path, "--render-rate", "10"))
+    driver = start_driver(link, ros_env, tmp_path, controller_timeout_s=20.0)
+    processes.append(driver)
+    cmd = probe.publisher(Twist, "/tello/cmd_vel", QoSProfile(depth=1))
+    assert wait_for(lambda: "connected to the Tello" in driver.log_text(), 30.0), driver.log_text()
+    assert probe.call(Trigger, "/tello/takeoff", timeout_s=30.0).success
+    end_s = time.monotonic() + 1.0
+    while time.monotonic() < end_s:
+        cmd.publish(twist(0.3, 0.0, 0.0, 0.0))
+        time.sleep(0.02)
+    assert wait_for(lambda: any(r["data"] == "rc 0 30 0 0" for r in wire(tmp_path)), 2.0)
+    killed_wall = time.time()
+    os.kill(driver.pid, signal.SIGKILL)  # the driver only, not its process group
+    assert wait_for(lambda: not driver.alive(), 5.0)
+    assert wait_for(lambda: any(e["type"] == "landed" for e in events(tmp_path)), 15.0), (
+        f"a drone whose driver died must land; on the wire after the kill: "
+        f"{[r['data'] for r in wire(tmp_path) if r['kt'] > killed_wall]}"
+    )
+    after = [(r["kt"], r["data"]) for r in wire(tmp_path) if r["kt"] > killed_wall]
+    texts = [text for _, text in after]
+    first_land = texts.index("land")
+    print(f"\nkilled driver: rc 0 0 0 0 then land {after[first_land][0] - killed_wall:.2f} s "
+          f"after the kill")
+    assert "rc 0 0 0 0" in texts[:first_land] and after[first_land][0] - killed_wall <= 0.5
+    assert "rc 0 30 0 0" not in texts[first_land:], "no stick command after the land"
+    # the stream process is gone too: nothing of the driver is left in its process group
+    assert wait_for(lambda: not _group_alive(driver.pid), 3.0)
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 LOST, BACK = "link lost: nothing from", "link back after"  # the driver's transition lines

@@ -8,7 +8,8 @@ import time
 import pytest
 from test_driver_sdk import FakeDrone
 
-from tello_driver.sdk import CommandConfig, RcStreamConfig
+from tello_driver.rc_process import RcStreamProcess
+from tello_driver.sdk import CommandConfig, RcStreamConfig, RcStreamer
 from tello_driver.session import SessionConfig, TelloSession
 
 STATE = (
@@ -151,8 +152,10 @@ def test_cmd_vel_non_finite_dropped_large_clamped(drone):
         s.shutdown()
 
 
-def test_shutdown_while_flying_hovers_then_lands(drone):
-    s = make(drone)
+@pytest.mark.parametrize("own_process", [True, False], ids=["rc process", "rc thread"])
+def test_shutdown_while_flying_hovers_then_lands(drone, own_process):
+    s = make(drone, rc=RcStreamConfig(own_process=own_process))
+    assert isinstance(s.rc, RcStreamProcess if own_process else RcStreamer)
     assert wait(lambda: s.connected)
     assert s.takeoff().success
     s.set_velocity(0.3, 0, 0, 0)

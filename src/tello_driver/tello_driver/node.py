@@ -5,10 +5,11 @@ stamped when the frame was decoded), battery, imu, altitude, state_raw, velocity
 velocity is TwistWithCovarianceStamped in m/s, REP 103 axes, frame per velocity_frame); cmd_vel in.
 Services: takeoff, land, emergency (std_srvs/Trigger). Parameters: params/tello_driver.yaml.
 
-Threads: the session's own threads do the UDP work (rc stream + watchdog, state, video,
-connection/keep-alive/failsafes), so a 20 s takeoff service call blocks nothing that matters;
-services still run in a reentrant group on a MultiThreadedExecutor so `land` and `emergency`
-are served while `takeoff` waits for its reply.
+Threads: the session's own threads do the UDP work (state, video, connection/keep-alive/
+failsafes) and the rc stream + its watchdog run in a child process (rc_process), so a 20 s
+takeoff service call blocks nothing that matters; services still run in a reentrant group on
+a MultiThreadedExecutor so `land` and `emergency` are served while `takeoff` waits for its
+reply.
 """
 
 from __future__ import annotations
@@ -133,6 +134,7 @@ class TelloDriverNode(Node):
                     rate_hz=float(p["rc_rate_hz"]),
                     cmd_timeout_s=float(p["cmd_vel_timeout_s"]),
                     realtime_priority=p["rc_realtime_priority"],
+                    own_process=bool(p["rc_own_process"]),
                 ),
                 rc_mapping=RcMapping(float(p["rc_per_mps"]), float(p["rc_per_radps"])),
                 connect_retry_s=float(p["connect_retry_s"]),
@@ -256,11 +258,12 @@ def _check_ipv4(name: str, value: str) -> None:
 
 def main(args: list[str] | None = None) -> None:
     profile = apply_large_image_profile()  # before rclpy.init: see tello_common.dds
-    # The rc stream thread must get the GIL within a fraction of its 33 ms period even while a
-    # cmd_vel flood keeps executor threads busy: Python hands the GIL to a waiting thread only
-    # after the switch interval (default 5 ms), and several busy threads each take one. 0.5 ms
-    # cut the rc thread's p90 lateness under a 1000 Hz flood from ~17 ms to ~2 ms
-    # (test_driver_faults: the flood test).
+    # When the rc stream runs as a thread here (rc_own_process false, or its process died) it
+    # must get the GIL within a fraction of its 33 ms period even while a cmd_vel flood keeps
+    # executor threads busy: Python hands the GIL to a waiting thread only after the switch
+    # interval (default 5 ms), and several busy threads each take one. 0.5 ms cut the rc
+    # thread's p90 lateness under a 1000 Hz flood from ~17 ms to ~2 ms (test_driver_faults:
+    # the flood test). It cannot cure a GIL holder the kernel preempted: see rc_process.
     sys.setswitchinterval(RC_THREAD_SWITCH_INTERVAL_S)
     # our own SIGINT/SIGTERM handling: the shutdown sequence (hover, land) needs the sockets,
     # and rclpy's default handler would tear the context down first

@@ -39,6 +39,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _p("rc_realtime_priority", 1, "SCHED_RR priority of the rc stream thread, so it keeps its "
        "rate on a busy machine (needs CAP_SYS_NICE, else a warning); 0 = normal priority",
        range=(0, 99)),
+    _p("rc_own_process", True, "run the rc stream in a child process with its own GIL, so no "
+       "thread of the driver (video, a cmd_vel flood) can delay a tick, and the child lands the "
+       "drone if the driver dies; false = a thread in the driver"),
     _p("controller_timeout_s", 5.0, "no cmd_vel this long while flying -> land; 0 = off",
        range=(0.0, 3600.0)),
     _p("low_battery_pct", 10, "battery at or below this while flying -> land; 0 = off",

@@ -108,6 +108,10 @@ class TelloCommander:
     def local_address(self) -> tuple[str, int]:
         return self._sock.getsockname()
 
+    def fileno(self) -> int:
+        """Return the command socket's descriptor: the rc stream process sends on it too."""
+        return self._sock.fileno()
+
     @property
     def busy(self) -> bool:
         return self._command_lock.locked()
@@ -242,6 +246,8 @@ class RcStreamConfig:
     # SCHED_RR priority of the stream thread (1 = the lowest real-time one; 0 = normal): on a
     # loaded machine a normal thread was woken up to 190 ms late, a 6-period gap in the stream
     realtime_priority: int = 1
+    # in a child process with its own GIL (rc_process): no driver thread can delay a tick
+    own_process: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= 100.0):

@@ -33,6 +33,7 @@ from typing import Callable
 from tello_common.h264 import DecodedFrame
 from tello_common.rc_mapping import is_finite_twist, RcMapping, twist_to_rc
 
+from .rc_process import RcStreamProcess
 from .sdk import (
     CommandCancelledError,
     CommandConfig,
@@ -122,7 +123,14 @@ class TelloSession:
         self.log = log or _log
         cmd = config.command
         self.commander = TelloCommander(cmd)
-        self.rc = RcStreamer(self.commander.send_rc, config.rc, log=self.log)
+        self.rc: RcStreamer | RcStreamProcess
+        if config.rc.own_process:
+            self.rc = RcStreamProcess(
+                self.commander.fileno(), self.commander.drone_address, self.commander.send_rc,
+                config.rc, log=self.log,
+            )
+        else:
+            self.rc = RcStreamer(self.commander.send_rc, config.rc, log=self.log)
         self._on_state_user = on_state
         self.state_rx = StateReceiver(
             StateConfig(cmd.drone_ip, cmd.local_ip, config.state_port), self._on_state
