@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from .dynamics import flow_bias_std_mps
 from .reality import RealismConfig
 
 
@@ -56,7 +57,7 @@ class FlowDrift:
         c = self.config
         failure = c.failure_factor if self.failing(t) else 1.0
         return (
-            (c.drift_xy_hover_mps + c.drift_xy_speed_gain * speed_mps)
+            flow_bias_std_mps(c.drift_xy_hover_mps, c.drift_xy_speed_gain, speed_mps)
             * self.condition_factor
             * failure
         )

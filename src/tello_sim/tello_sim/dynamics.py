@@ -36,6 +36,15 @@ FLOW_BIAS_HOVER_MPS = 0.01
 FLOW_BIAS_PER_MPS = 0.05
 DIM_LIGHT_DRIFT_FACTOR = 1.25
 
+
+def flow_bias_std_mps(hover_mps: float, per_mps: float, speed_mps: float) -> float:
+    """Return the flow bias's stationary std per axis at a horizontal speed.
+
+    Before the condition factors (light, floor texture, a failure): the one formula of both
+    worlds, the kind one's DynamicsConfig and the realistic one's FlowDrift.
+    """
+    return hover_mps + per_mps * speed_mps
+
 GRAVITY_MPS2 = 9.81
 TAU = (0.01, 10.0)  # parameter range of the response time constants, s
 STATUSES = ("landed", "taking_off", "flying", "landing", "emergency", "crashed")
@@ -157,7 +166,7 @@ class DynamicsConfig:
     def drift_sigma_mps(self, speed_mps: float, lighting: str) -> float:
         """Stationary std of the velocity-estimate bias at a horizontal speed, per axis."""
         light = self.drift_artificial_factor if lighting == "artificial" else 1.0
-        return (self.drift_hover_mps + self.drift_speed_gain * speed_mps) * light
+        return flow_bias_std_mps(self.drift_hover_mps, self.drift_speed_gain, speed_mps) * light
 
 
 @dataclass
