@@ -229,6 +229,12 @@
     racing_line.sigma_k: 2.0
     # ... within this of a gate
     racing_line.slow_zone_m: 1.2
+    # within slow_zone_m of a gate whose marker has not been sighted for blind_after_s, fly at
+    # least this fast: the uncertainty then grows with the time blind, and slowing down only
+    # lengthens it (0 = off: the sigma_k rule alone)
+    racing_line.blind_speed_mps: 0.0
+    # ... a gate is blind this long after its last accepted sighting
+    racing_line.blind_after_s: 0.3
     # the estimate's position uncertainty above this -> lost: hover, turning toward where the
     # next gate should be
     racing_line.lost_sigma_m: 0.35

@@ -340,3 +340,35 @@ def test_the_camera_stays_on_the_gates_marker(track):
     with pytest.raises(ValueError, match="marker_bearing_max_deg"):
         make_strategy("racing_line", {**PARAMS, "racing_line.marker_bearing_max_deg": 60.0},
                       gates_total=3)
+
+
+def test_blind_near_a_gate_it_flies_through_rather_than_slowing(track):
+    """blind_speed_mps: once the gate's marker has been out of sight for blind_after_s.
+
+    0.6 m before gate 0 with 0.1 m of uncertainty across it, the sigma_k rule slows to
+    min_speed_mps (0.25 m/s). While sightings of the gate come in that is right: slower means
+    more of them. Blind, the drift grows with the time, so slowing only adds to it.
+    """
+    g = track.gates[0]
+    at = g.position - 0.6 * g.normal
+
+    def forward(now_s: float, sighted_s: float | None, blind_speed: float) -> float:
+        s = make_strategy("racing_line", {**PARAMS, "racing_line.blind_speed_mps": blind_speed},
+                          gates_total=3)
+        s.set_course(Course.from_track(track))
+        s.reset(0.0)
+        s.estimate.rc_gain = 1.0
+        s.estimate.impose(position_m=at, yaw_rad=g.yaw_rad)
+        if sighted_s is not None:
+            p, r = gate_in_optical(g, at, g.yaw_rad)
+            s.step(observation_from_optical(sighted_s, p, r), sighted_s)
+            assert s.last_sighting.accepted and s.last_sighting.gate_index == 0
+            s.estimate.impose(position_m=at, yaw_rad=g.yaw_rad)
+        s.estimate.P[:3, :3] = np.diag([0.02, 0.1, 0.02]) ** 2   # 0.1 m across the gate
+        return s.step(None, now_s).forward_mps
+
+    slow = forward(1.0, None, 0.0)
+    assert slow == pytest.approx(0.25, abs=0.03)                   # the sigma_k rule alone
+    assert forward(1.0, None, 0.6) == pytest.approx(0.6, abs=0.05)    # never sighted: blind
+    assert forward(1.0, 0.5, 0.6) == pytest.approx(0.6, abs=0.05)     # 0.5 s > blind_after_s
+    assert forward(1.0, 0.9, 0.6) == pytest.approx(slow, abs=0.01)    # 0.1 s ago: in view

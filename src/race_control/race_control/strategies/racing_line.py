@@ -112,6 +112,12 @@ class RacingLineConfig:
         2.0, "near a gate, this many standard deviations of the estimate across it must fit "
         "the clearance, else slow down", (0.0, 10.0))
     slow_zone_m: float = param(1.2, "... within this of a gate", DISTANCE)
+    blind_speed_mps: float = param(
+        0.0, "within slow_zone_m of a gate whose marker has not been sighted for blind_after_s, "
+        "fly at least this fast: the uncertainty then grows with the time blind, and slowing "
+        "down only lengthens it (0 = off: the sigma_k rule alone)", (0.0, 2.0))
+    blind_after_s: float = param(0.3, "... a gate is blind this long after its last accepted "
+                                 "sighting", (0.0, 10.0))
     lost_sigma_m: float = param(
         0.35, "the estimate's position uncertainty above this -> lost: hover, turning toward "
         "where the next gate should be", DISTANCE)
@@ -199,6 +205,7 @@ class RacingLineStrategy(PhasedStrategy):
         self._replan = True
         self._prev_along: float | None = None
         self.last_sighting = None
+        self._sighted_s: dict[int, float] = {}  # gate index -> its last accepted sighting
 
     # ----------------------------------------------------------------------- inputs
     def set_course(self, course: Course) -> None:
@@ -272,6 +279,8 @@ class RacingLineStrategy(PhasedStrategy):
             return
         result = est.on_gate(gate, gates, prefer=expected)
         self.last_sighting = result
+        if result.accepted and result.gate_index >= 0:
+            self._sighted_s[result.gate_index] = now_s
         if result.accepted and result.correction_m > self.config.replan_correction_m:
             self._replan = True
 
@@ -325,7 +334,7 @@ class RacingLineStrategy(PhasedStrategy):
         g = self.course.gates[k]
         n = gate_normal(g.yaw_rad)
         along = float((p - g.position_m) @ n)        # negative before the gate
-        speed = self._speed(path, i, k, along)
+        speed = self._speed(path, i, k, along, now_s)
         target = path.points[path.at_distance(i, cfg.lookahead_m + cfg.lookahead_time_s * speed)]
         d = target - ahead
         if float(np.linalg.norm(d)) < 1e-6:
@@ -397,7 +406,7 @@ class RacingLineStrategy(PhasedStrategy):
             t += step
         return p + v * (cfg.lead_s - cfg.dead_time_s)
 
-    def _speed(self, path: Path, i: int, k: int, along: float) -> float:
+    def _speed(self, path: Path, i: int, k: int, along: float, now_s: float) -> float:
         cfg, est = self.config, self.estimate
         speed = cfg.max_speed_mps
         kappa = path.curvature(i, cfg.curvature_window_m)
@@ -409,8 +418,12 @@ class RacingLineStrategy(PhasedStrategy):
             right = np.array([math.sin(g.yaw_rad), -math.cos(g.yaw_rad)])
             clearance = self.course.inner_half_m[k] - cfg.drone_radius_m
             room = (clearance - cfg.sigma_k * est.sigma_along(right)) / max(clearance, 1e-3)
-            speed = min(speed, cfg.min_speed_mps + max(0.0, min(1.0, room))
-                        * (cfg.max_speed_mps - cfg.min_speed_mps))
+            uncertain = (cfg.min_speed_mps + max(0.0, min(1.0, room))
+                         * (cfg.max_speed_mps - cfg.min_speed_mps))
+            blind = now_s - self._sighted_s.get(k, -math.inf) > cfg.blind_after_s
+            if cfg.blind_speed_mps > 0.0 and blind:
+                uncertain = max(uncertain, cfg.blind_speed_mps)
+            speed = min(speed, uncertain)
         return max(cfg.min_speed_mps, speed)
 
 
