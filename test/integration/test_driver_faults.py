@@ -176,7 +176,8 @@ def test_cmd_vel_flood_on_busy_cores_keeps_rc_rate_and_hover_contract(
     assert achieved_hz >= 0.8 * flood_hz, "the test did not flood"
     assert rate_hz >= 0.9 * rc_rate_hz
     # no tick lost nor even half a period late: the stream's own process (rc_process) does not
-    # share the GIL with the flood (in the driver it left 36-73 ms gaps here, 2 runs in 5 > 66)
+    # share the GIL with the flood (as a thread of the driver: gaps of 36-69 ms in 8 runs, 70
+    # and 73 ms in CI)
     assert gaps.max() <= 1.5 / rc_rate_hz
     assert not hovers_during, "a hover while cmd_vel kept coming"
     assert all(text == "rc 0 30 0 0" for _, text in window)

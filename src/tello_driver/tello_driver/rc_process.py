@@ -2,10 +2,11 @@
 
 Why a process: in the driver the stream thread shares one GIL with the video decoder, the image
 publisher and the executor threads. Under a 1000 Hz cmd_vel flood beside a busy core the stream
-thread (SCHED_RR) woke on time but then waited up to 40 ms for the GIL, held by a normal-priority
-thread that the kernel had preempted for another process: a priority inversion that no switch
-interval cures, and a 2-period hole in the stream (test_driver_faults: the flood test; with the
-video off the lateness stayed under 4 ms). A child with its own interpreter has its own GIL.
+thread (SCHED_RR) woke on time but then waited for the GIL (ticks up to 32 ms late here, ~40 in
+CI), held by a normal-priority thread that the kernel had preempted for another process: a
+priority inversion that no switch interval cures, and a 2-period hole in the stream
+(test_driver_faults: the flood test; with the video off the lateness stayed under 4 ms). A child
+with its own interpreter has its own GIL.
 
 The child sends on the driver's own command socket (inherited fd), so the Tello sees every
 datagram from the one address it replies to. It is fed over a pipe (one text line per message):
@@ -175,6 +176,7 @@ class RcStreamProcess:
                 self._child.wait(timeout=2.0)
             self._reader.join(timeout=2.0)
             self._child.stdin.close()
+            self._child.stdout.close()
         if self._fallback is not None:
             self._fallback.close()
 
@@ -200,7 +202,13 @@ class RcStreamProcess:
             words = raw.decode("utf-8", errors="replace").split(" ", 1)
             kind, rest = words[0], (words[1] if len(words) > 1 else "")
             if kind == "ack" or kind == "bye":
-                numbers = [int(x) for x in rest.split()]
+                try:
+                    numbers = [int(x) for x in rest.split()]
+                    if len(numbers) != (3 if kind == "ack" else 2):
+                        raise ValueError(f"{len(numbers)} numbers")
+                except ValueError:
+                    self._log.warning(f"rc stream process: unreadable line {raw[:80]!r}")
+                    continue
                 with self._lock:
                     if kind == "ack":
                         self._ack_seq = max(self._ack_seq, numbers[0])
