@@ -14,6 +14,8 @@ import textwrap
 import threading
 import time
 
+from test_driver_sdk import FakeDrone
+
 from tello_common.rc_mapping import RcCommand
 from tello_driver.rc_process import RcStreamProcess
 from tello_driver.sdk import RcStreamConfig
@@ -21,39 +23,13 @@ from tello_driver.sdk import RcStreamConfig
 FORWARD = RcCommand(0, 30, 0, 0)
 
 
-class Drone:
-    """A socket that records (monotonic receive time, text, sender) of every datagram."""
+def silent_drone() -> FakeDrone:
+    """Return a drone that answers nothing (rc has no reply) and records every datagram."""
+    return FakeDrone(lambda _text: None)
 
-    def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.05)
-        self.received: list[tuple[float, str, tuple]] = []
-        self._stop = False
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
 
-    @property
-    def address(self) -> tuple[str, int]:
-        return self.sock.getsockname()
-
-    def _run(self) -> None:
-        while not self._stop:
-            try:
-                data, sender = self.sock.recvfrom(1024)
-            except socket.timeout:
-                continue
-            except OSError:
-                return
-            self.received.append((time.monotonic(), data.decode(), sender))
-
-    def texts(self, after_s: float = -1.0) -> list[str]:
-        return [text for t, text, _ in list(self.received) if t > after_s]
-
-    def close(self) -> None:
-        self._stop = True
-        self._thread.join(timeout=1.0)
-        self.sock.close()
+def _texts_after(drone: FakeDrone, after_s: float) -> list[str]:
+    return [text for t, text, _ in list(drone.received) if t > after_s]
 
 
 class Log:
@@ -94,7 +70,7 @@ def _one_hover_then_silence(texts: list[str]) -> bool:
     return texts[last_move + 1 :] == ["rc 0 0 0 0"]
 
 
-def _stream(drone: Drone, log: Log, rate_hz: float = 50.0):
+def _stream(drone: FakeDrone, log: Log, rate_hz: float = 50.0):
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
 
@@ -106,7 +82,7 @@ def _stream(drone: Drone, log: Log, rate_hz: float = 50.0):
 
 
 def test_the_child_streams_from_the_drivers_socket_and_is_silent_after_its_hover():
-    drone, log = Drone(), Log()
+    drone, log = silent_drone(), Log()
     sock, rc = _stream(drone, log)
     try:
         time.sleep(0.3)
@@ -134,7 +110,7 @@ def test_the_child_streams_from_the_drivers_socket_and_is_silent_after_its_hover
 
 
 def test_the_childs_watchdog_hovers_when_cmd_vel_stops():
-    drone, log = Drone(), Log()
+    drone, log = silent_drone(), Log()
     sock, rc = _stream(drone, log, rate_hz=20.0)
     try:
         rc.activate()
@@ -155,7 +131,7 @@ def test_the_childs_watchdog_hovers_when_cmd_vel_stops():
 
 
 def test_a_dead_child_hands_the_stream_back_to_the_driver():
-    drone, log = Drone(), Log()
+    drone, log = silent_drone(), Log()
     sock, rc = _stream(drone, log)
     try:
         rc.activate()
@@ -208,7 +184,7 @@ DRIVER = textwrap.dedent(
 
 
 def test_a_killed_driver_leaves_the_child_to_hover_and_land_the_drone():
-    drone = Drone()
+    drone = silent_drone()
     driver = subprocess.Popen(
         [sys.executable, "-c", DRIVER, str(drone.address[1])], stdout=subprocess.PIPE, text=True
     )
@@ -218,7 +194,8 @@ def test_a_killed_driver_leaves_the_child_to_hover_and_land_the_drone():
         killed = time.monotonic()
         driver.kill()  # SIGKILL: no shutdown code of the driver runs
         driver.wait()
-        assert _wait(lambda: drone.texts(killed).count("land") == 2, 2.0), drone.texts(killed)
+        assert _wait(lambda: _texts_after(drone, killed).count("land") == 2, 2.0), (
+            _texts_after(drone, killed))
         after = [(t, text) for t, text, _ in drone.received if t > killed]
         texts = [text for _, text in after]
         first_land = texts.index("land")
