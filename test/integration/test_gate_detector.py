@@ -247,6 +247,66 @@ def test_detector_survives_bad_images_and_falls_back_to_the_camera_file(
     assert "no camera_info received: using the intrinsics of the camera file" in log
 
 
+def test_a_frame_sent_again_is_answered_again_from_one_detection(
+    ros_env, processes, probe, params_dir, tmp_path
+):
+    """A replay sends a frame again when its best-effort answer is lost: the same answer comes.
+
+    The same stamp and pixels get the first detection's gates again and no detect_ms (no
+    detection ran, so the tracks see the frame once); new pixels on that stamp are detected.
+    """
+    from geometry_msgs.msg import PoseArray
+    from rclpy.qos import qos_profile_sensor_data
+
+    from tello_common.calibration import load_calibration
+    from tello_sim.camera import CameraRenderer
+
+    track = load_track(params_dir / "tracks" / "three_gates.yaml")
+    calib = load_calibration(params_dir / "camera" / "tello_960x720.yaml")
+    renderer = CameraRenderer(track, calib, seed=5)
+    frame = renderer.render(np.array([0.6, 0.1, 1.0]), 0.0)
+    moved = renderer.render(np.array([0.7, 0.0, 1.0]), 0.0)   # same stamp, the drone moved
+    processes.append(start_node("gate_detector", ros_env, namespace=NS,
+                                params_files=[params_dir / "gate_detector.yaml"],
+                                log_dir=tmp_path))
+    probe.subscribe(PoseArray, f"{NS}/gates", keep=50)
+    probe.subscribe(Float64, f"{NS}/detect_ms", qos=10)
+    pub = probe.publisher(Image, f"{NS}/image_raw", qos_profile_sensor_data)
+    stamp_ns = 20_000_000_000
+
+    def answers() -> list:
+        return [m for _, m in probe.snapshot(f"{NS}/gates")
+                if m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec == stamp_ns]
+
+    for _ in range(100):   # best effort: until the node is up and one frame got through
+        pub.publish(_image("bgr8", frame, stamp_ns * 1e-9))
+        if probe.wait_for(lambda: answers() and probe.count(f"{NS}/detect_ms") >= 1, 0.3):
+            break
+    first = answers()
+    assert first and first[0].poses, "no gate in the first answer"
+    time.sleep(0.5)                                 # late answers to the retries are in
+    detections, n = probe.count(f"{NS}/detect_ms"), len(answers())
+    for _ in range(3):
+        for _ in range(50):   # the probe's 2 MB frames are fragmented: best effort loses some
+            pub.publish(_image("bgr8", frame, stamp_ns * 1e-9))
+            if probe.wait_for(lambda k=n: len(answers()) > k, 0.3):
+                break
+        assert len(answers()) > n, "the frame sent again was not answered"
+        n = len(answers())
+    time.sleep(0.3)
+    assert probe.count(f"{NS}/detect_ms") == detections, "a frame sent again was detected again"
+    again = answers()[-1]
+    assert [(q.position.x, q.position.y, q.position.z) for q in again.poses] == \
+        [(q.position.x, q.position.y, q.position.z) for q in first[0].poses]
+    for _ in range(50):
+        pub.publish(_image("bgr8", moved, stamp_ns * 1e-9))
+        if probe.wait_for(lambda: probe.count(f"{NS}/detect_ms") > detections, 0.3):
+            break
+    assert probe.count(f"{NS}/detect_ms") > detections, "new pixels on the same stamp not detected"
+    x_moved = answers()[-1].poses[0].position.x
+    assert abs(x_moved - first[0].poses[0].position.x) > 0.05
+
+
 def test_invalid_parameters_are_rejected_at_start(ros_env, tmp_path):
     for bad, why in (
         ({"selection": "closest"}, "parameter selection: got 'closest'"),

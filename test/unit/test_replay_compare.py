@@ -1,8 +1,15 @@
-"""The replay's comparison of gate poses: from the detector's reset on, the rest apart."""
+"""The replay's comparison of gate poses, and its wait for each frame's best-effort answer.
+
+Poses from the detector's reset on are compared; the rest are counted apart.
+"""
 from __future__ import annotations
 
+import time
+
+import pytest
+
 from race_control.graph import DETECTOR_RESET
-from race_control.replay import compare_gate_poses, reset_stamp_ns
+from race_control.replay import compare_gate_poses, reset_stamp_ns, wait_for_answer
 
 
 def test_poses_before_the_reset_are_counted_apart():
@@ -29,3 +36,40 @@ def test_the_reset_note_names_the_frame():
     # a reset before the detector answered anything: every frame counts
     assert reset_stamp_ns([{"service": DETECTOR_RESET, "after_stamp_ns": None}]) == 0
     assert reset_stamp_ns(notes[:1]) is None
+
+
+def _until(predicate, timeout_s: float) -> bool:
+    """Poll the predicate until it holds or the time is up, as the monitor's wait does."""
+    end = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+def test_a_frame_without_an_answer_is_sent_again_until_answered():
+    """The first send and its first resend are lost; the second resend is answered."""
+    sends: list[float] = []
+    t0 = time.monotonic()
+
+    def send_again() -> None:
+        sends.append(time.monotonic() - t0)
+
+    answered, resent = wait_for_answer(_until, lambda: len(sends) >= 2, send_again,
+                                       timeout_s=1.0, resend_after_s=0.1)
+    assert (answered, resent) == (True, 2)
+    assert 0.09 <= sends[0] <= 0.2 and 0.18 <= sends[1] <= 0.35
+
+
+def test_a_frame_never_answered_gives_up_at_the_timeout():
+    sends: list[float] = []
+    t0 = time.monotonic()
+    answered, resent = wait_for_answer(_until, lambda: False, lambda: sends.append(0.0),
+                                       timeout_s=0.5, resend_after_s=0.1)
+    took = time.monotonic() - t0
+    assert not answered and resent == 4 and 0.45 <= took <= 0.7
+
+
+def test_an_answer_at_once_sends_nothing_again():
+    assert wait_for_answer(_until, lambda: True, lambda: pytest.fail("sent again")) == (True, 0)

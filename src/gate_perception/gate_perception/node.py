@@ -76,6 +76,10 @@ class GateDetectorNode(Node):
         self._camera_info_seen = False
         #: image stamp of the last frame answered (the reset service's answer)
         self._last_answered_ns: int | None = None
+        #: the last frame answered and its result: the same frame sent again (a replay that
+        #: missed the best-effort answer) is answered again without a second detection, so the
+        #: tracks see each frame once
+        self._last_answer: tuple[Image, np.ndarray, DetectionResult] | None = None
         self._detect_ms: deque[float] = deque(maxlen=1000)
         self._last_stats = time.monotonic()
 
@@ -149,18 +153,24 @@ class GateDetectorNode(Node):
                 self.get_logger().warning(f"{exc}: using the intrinsics of {using}")
             return
         if changed:
+            self._last_answer = None
             size = self._guard.intrinsics.size_text
             self.get_logger().info(f"intrinsics from camera_info ({size})")
 
     def _on_reset(self, _request, response):
         """Forget the tracks; answer with the stamp of the last frame answered before."""
         self._detector.reset()
+        self._last_answer = None
         response.success = True
         response.message = json.dumps({"after_stamp_ns": self._last_answered_ns})
         self.get_logger().info(f"tracks reset after frame stamp {self._last_answered_ns} ns")
         return response
 
     def _on_image(self, msg: Image) -> None:
+        if self._is_last_answered(msg):
+            _, image, result = self._last_answer
+            self._publish(msg, image, result, detected=False)
+            return
         try:
             image = image_from_fields(msg.encoding, msg.width, msg.height, msg.step, msg.data)
         except ImageError as exc:
@@ -180,6 +190,7 @@ class GateDetectorNode(Node):
             return
         self._publish(msg, image, result)
         self._last_answered_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._last_answer = (msg, image, result)
         self._detect_ms.append(result.detect_ms)
         self.get_logger().debug(
             f"detect {result.detect_ms:.2f} ms ({result.mode}"
@@ -193,7 +204,18 @@ class GateDetectorNode(Node):
                 f"max {max(self._detect_ms):.2f} over the last {len(self._detect_ms)} frames"
             )
 
-    def _publish(self, msg: Image, image: np.ndarray, result: DetectionResult) -> None:
+    def _is_last_answered(self, msg: Image) -> bool:
+        """Return whether `msg` is the frame answered last: same stamp, size and pixels."""
+        if self._last_answer is None:
+            return False
+        last = self._last_answer[0]
+        return (msg.header.stamp == last.header.stamp and msg.encoding == last.encoding
+                and (msg.width, msg.height, msg.step) == (last.width, last.height, last.step)
+                and msg.data == last.data)
+
+    def _publish(self, msg: Image, image: np.ndarray, result: DetectionResult,
+                 detected: bool = True) -> None:
+        """Publish the answer to `msg`; detect_ms only when a detection ran (`detected`)."""
         frame_id = msg.header.frame_id or CAMERA_FRAME
         if result.chosen is not None:
             out = PoseStamped()
@@ -206,7 +228,8 @@ class GateDetectorNode(Node):
         arr.header.frame_id = frame_id
         arr.poses = [_pose(g) for g in result.gates]
         self._gates_pub.publish(arr)
-        self._ms_pub.publish(Float64(data=float(result.detect_ms)))
+        if detected:
+            self._ms_pub.publish(Float64(data=float(result.detect_ms)))
         if self._debug_pub.get_subscription_count() > 0:
             from .debug import draw_detections
 

@@ -26,7 +26,7 @@ from pathlib import Path
 import shutil
 import sys
 import time
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -35,6 +35,8 @@ from .graph import DETECTOR_RESET
 
 #: wall seconds to wait for the detector's answer to one frame before going on without it
 FRAME_ANSWER_TIMEOUT_S = 2.0
+#: wall seconds without an answer after which the frame is sent again (a detection takes ~30 ms)
+FRAME_RESEND_AFTER_S = 0.5
 OUTPUTS = ("report.json", "events.jsonl", "phases.jsonl", "track.png")
 
 
@@ -182,6 +184,29 @@ def compare_gate_poses(recorded: dict[int, tuple], replayed: dict[int, tuple],
             "before_reset": counts(split(recorded, False), split(replayed, False))}
 
 
+def wait_for_answer(until: Callable[[Callable[[], bool], float], bool],
+                    answered: Callable[[], bool], send_again: Callable[[], None],
+                    timeout_s: float = FRAME_ANSWER_TIMEOUT_S,
+                    resend_after_s: float = FRAME_RESEND_AFTER_S) -> tuple[bool, int]:
+    """Wait for the detector's answer to a frame, sending it again while none comes.
+
+    Frame and answer are best effort (the contract's sensor QoS), and a 2 MB frame can be lost
+    on a loaded machine. The detector answers a frame sent again from its first result, so its
+    tracks still see each frame once. `until(predicate, timeout_s)` waits for the predicate.
+    Return (answered within `timeout_s`, how many times the frame was sent again).
+    """
+    deadline = time.monotonic() + timeout_s
+    resent = 0
+    while True:
+        left = deadline - time.monotonic()
+        if until(answered, min(resend_after_s, max(left, 0.0))):
+            return True, resent
+        if left <= resend_after_s:
+            return False, resent
+        resent += 1
+        send_again()
+
+
 # --- the replay (rclpy) --------------------------------------------------------------------------
 class Replay:
     """One replay: the nodes, the publisher of the frames, the new bag and the outputs."""
@@ -194,6 +219,7 @@ class Replay:
         self.procs: list = []
         self.frames = 0
         self.frames_unanswered = 0
+        self.frames_resent = 0
         self.frames_not_seen_live = 0
         self._in_bag: set[int] = set()
 
@@ -279,6 +305,10 @@ class Replay:
         if not m.until(lambda: image_pub.get_subscription_count() > 0,
                        deadline - time.monotonic()):
             raise RuntimeError("gate_detector did not subscribe to image_raw")
+        # both directions matched, or the first frames or their answers are lost to discovery
+        if not m.until(lambda: self.tap.publisher_count("gates") > 0,
+                       deadline - time.monotonic()):
+            raise RuntimeError("gate_detector's gates not heard")
         if not m.wait_for_service("start", deadline - time.monotonic()):
             raise RuntimeError("race_controller's start service not available")
         notes = sorted(self.race.notes, key=lambda n: n.get("after_stamp_ns") or 0)
@@ -311,13 +341,16 @@ class Replay:
                 if compressed:
                     import cv2
                     image = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
-                    image_pub.publish(bgr_image_msg(image, clock.clock, msg.header.frame_id))
+                    out = bgr_image_msg(image, clock.clock, msg.header.frame_id)
                 else:
-                    image_pub.publish(bytes(data))
+                    out = bytes(data)
+                image_pub.publish(out)
                 self.frames += 1
                 last_stamp = stamp
-                answered = m.until(lambda s=stamp: self.tap.last_detected_stamp_ns == s,
-                                   FRAME_ANSWER_TIMEOUT_S)
+                answered, resent = wait_for_answer(
+                    m.until, lambda s=stamp: self.tap.last_detected_stamp_ns == s,
+                    lambda out=out: image_pub.publish(out))
+                self.frames_resent += resent
                 if not answered:
                     self.frames_unanswered += 1
                     m.say(f"frame {stamp * 1e-9:.3f} s: no answer from gate_detector")
@@ -378,6 +411,7 @@ class Replay:
         report = build_report(record)
         report["replay"] = {"bag": str(self.race.path), "images": self.race.image_topic,
                             "frames": self.frames, "frames_unanswered": self.frames_unanswered,
+                            "frames_resent": self.frames_resent,
                             "frames_not_seen_live": self.frames_not_seen_live,
                             "frames_answered_not_in_bag": self._answered_not_in_bag(),
                             "gate_pose": compare_gate_poses(self.race.gate_poses, replayed,
@@ -393,7 +427,8 @@ class Replay:
         except (OSError, ValueError) as exc:
             print(f"tello-race replay: track.png failed: {exc}", file=sys.stderr)
         g = report["replay"]["gate_pose"]
-        print(f"tello-race replay: {self.frames} frames ({self.frames_unanswered} unanswered), "
+        print(f"tello-race replay: {self.frames} frames ({self.frames_unanswered} unanswered, "
+              f"{self.frames_resent} sent again), "
               f"gate poses {g['replayed']} vs {g['recorded']} recorded, {g['matched']} matched, "
               f"max diff {g['diff_mm_max']} mm -> {self.out / 'report.json'}", flush=True)
         if error:

@@ -89,6 +89,7 @@ class Tap:
         self.sinks = list(sinks)
         self._lock = threading.Lock()
         self._subscribed: set[str] = set()
+        self._subscriptions: dict[str, Any] = {}
         self._has_truth = False
         self._static_sent = False
         self._early: list[tuple[str, str, bytes]] = []
@@ -127,7 +128,13 @@ class Tap:
         else:
             def callback(data, name=name, msgtype=msgtype):
                 self._emit(name, msgtype, data)
-        self.node.create_subscription(cls, name, callback, _qos(kind), raw=True)
+        self._subscriptions[name] = self.node.create_subscription(cls, name, callback,
+                                                                  _qos(kind), raw=True)
+
+    def publisher_count(self, topic: str) -> int:
+        """Return how many publishers of `topic` (under the namespace) this tap has matched."""
+        sub = self._subscriptions.get(self.full(topic))
+        return sub.get_publisher_count() if sub is not None else 0
 
     def discover(self) -> None:
         """Subscribe to every new topic under the namespace (not the raw camera)."""
