@@ -306,6 +306,11 @@
     racing_line.rc_gain_memory: 0.9
     # how much past it keeps (> latency_max_s)
     racing_line.history_s: 1.0
+    # re-place the drone from the sightings when this many in a row are rejected within
+    # relocate_window_s (the estimate has left the truth: a flow failure; 0: never)
+    racing_line.relocate_after: 10
+    # ... within this time (an outlier now and then never adds up to it)
+    racing_line.relocate_window_s: 1.0
     # at each state message, turn the heading by what the Tello's yaw turned since the last,
     # not by the previous interval's rate (that lagged one interval, 0.1 s: 3 deg at 30 deg/s,
     # 10 cm across a gate 2 m away)

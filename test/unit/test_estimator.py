@@ -105,6 +105,75 @@ def test_rejects_a_sighting_that_disagrees_beyond_its_uncertainty():
     assert all(r.accepted for stamp, r in results if stamp > 1.0 and abs(stamp - 3.0) >= 0.017)
 
 
+def test_a_few_outliers_in_a_row_are_rejected_without_moving_the_drone():
+    """Nine wrong sightings in a row (one short of relocate_after) are only rejected."""
+    import copy
+
+    est = PoseEstimator()
+    fly(est, seconds=3.0)
+    untouched = copy.deepcopy(est)
+    p0 = est.position_m
+    for k in range(9):
+        obs = sighting(GATES[0], p0 + [0.0, 0.6, 0.0], 0.0, 3.0 + k / 30.0)
+        assert not est.on_gate(obs, GATES, prefer=0).accepted
+        untouched.predict(obs.stamp_s)
+    assert est.relocated == 0
+    assert np.linalg.norm(est.position_m - untouched.position_m) < 1e-9
+
+
+def _flow_failure(est: PoseEstimator) -> tuple[list, list]:
+    """Fly at 0.5 m/s toward gate 0; from 2.0 to 2.4 s the flow fails, unseen.
+
+    The Tello holds its velocity estimate while the truth slides right at 1.5 m/s (0.6 m; a
+    flow failure at its worst, or a gust, that the telemetry does not show), and the gate is
+    out of view from 1.9 s. From 2.4 s it is seen again, 0.6 m from where the filter, still
+    confident, has the drone. Returns (t, error) and the sighting results.
+    """
+    dt, t, yaw = 1.0 / 300.0, 0.0, 0.0
+    truth = np.array([0.0, 0.0, 1.0])
+    est.reset(0.0, truth, 0.0)
+    v_true = np.array([0.5, 0.0, 0.0])
+    frames, errors, results = [], [], []
+    next_tel = next_frame = 0.0
+    rng = np.random.default_rng(3)
+    while t < 4.0:
+        t += dt
+        v_true[1] = -1.5 if 2.0 <= t < 2.4 else 0.0
+        truth = truth + v_true * dt
+        if t >= next_tel:
+            next_tel += 0.1
+            est.on_command(VelocityCommand(forward_mps=0.5), t)
+            est.on_telemetry(Telemetry(t, np.array([0.5, 0.0, 0.0]), yaw, height_m=truth[2]))
+        if t >= next_frame:
+            next_frame += 1.0 / 30.0
+            if not 1.9 <= t < 2.4:
+                frames.append((t + 0.25, truth.copy()))
+        while frames and frames[0][0] <= t:
+            stamp, seen_from = frames.pop(0)
+            results.append(est.on_gate(sighting(GATES[0], seen_from, yaw, stamp, 0.01, rng),
+                                       GATES, prefer=0))
+        est.predict(t)
+        errors.append((t, float(np.linalg.norm(est.position_m[:2] - truth[:2]))))
+    return errors, results
+
+
+def _recovered_s(errors: list) -> float:
+    """Seconds from the first sighting after the failure (2.65 s) to an error under 0.1 m."""
+    return next(t for t, e in errors if t > 2.65 and e < 0.1) - 2.65
+
+
+def test_a_run_of_rejected_sightings_relocates_the_drone_after_a_flow_failure():
+    errors, results = _flow_failure(est := PoseEstimator())
+    assert max(e for t, e in errors if t < 2.7) > 0.55, "the filter never left the truth"
+    assert est.relocated == 1 and sum(r.relocated for r in results) == 1
+    assert _recovered_s(errors) < 0.4           # 10 rejected sightings at 30 Hz: 0.33 s
+    late = [e for t, e in errors if t > 3.2]
+    assert max(late) < 0.03, f"error after the relocation up to {max(late) * 1000:.0f} mm"
+    # without it the filter waits until its growing uncertainty lets a sighting in
+    errors, results = _flow_failure(est := PoseEstimator(EstimatorConfig(relocate_after=0)))
+    assert est.relocated == 0 and _recovered_s(errors) > 0.5
+
+
 def test_error_stays_bounded_and_covered_through_a_blind_stretch():
     est = PoseEstimator()
     errors, _ = fly(est, seconds=5.0, see_until_s=3.0)     # last 2 s on telemetry alone

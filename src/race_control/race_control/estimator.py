@@ -159,6 +159,12 @@ class EstimatorConfig:
     rc_gain_memory: float = param(0.9, "rc gain estimate: weight of its running mean",
                                   (0.0, 1.0))
     history_s: float = param(1.0, "how much past it keeps (> latency_max_s)", (0.0, 10.0))
+    relocate_after: int = param(
+        10, "re-place the drone from the sightings when this many in a row are rejected "
+        "within relocate_window_s (the estimate has left the truth: a flow failure; 0: "
+        "never)", (0, 1000))
+    relocate_window_s: float = param(
+        1.0, "... within this time (an outlier now and then never adds up to it)", (0.0, 10.0))
     yaw_at_telemetry: bool = param(
         True, "at each state message, turn the heading by what the Tello's yaw turned since the "
         "last, not by the previous interval's rate (that lagged one interval, 0.1 s: 3 deg "
@@ -206,6 +212,7 @@ class SightingResult:
     gate_index: int            # the gate it was associated with (-1: none)
     mahalanobis2: float
     correction_m: float = 0.0  # how far the update moved the position
+    relocated: bool = False    # it ended a run of rejections and re-placed the drone
 
 
 @dataclass
@@ -235,6 +242,9 @@ class PoseEstimator:
         self._commands: deque[tuple[float, np.ndarray]] = deque()
         self.accepted = 0
         self.rejected = 0
+        self.relocated = 0
+        #: stamps of the sightings rejected since the last accepted one
+        self._rejected_run: list[float] = []
 
     # ----------------------------------------------------------------------- set-up
     def reset(self, t: float, position_m: Sequence[float], yaw_rad: float) -> None:
@@ -245,6 +255,7 @@ class PoseEstimator:
         self.P = np.diag([c.initial_position_sigma_m ** 2] * 3 + [c.initial_yaw_sigma_rad ** 2]
                          + [c.initial_bias_sigma_mps ** 2] * 2 + [c.gyro_bias_sigma_radps ** 2])
         self.t = t
+        self._rejected_run = []
         self._history.clear()
         self._history.append((t, self.x.copy()))
         self._timeline.clear()
@@ -617,7 +628,10 @@ class PoseEstimator:
         if d2 > self.config.gate_chi2:
             self.t, self.x, self.P, self._telemetry, self._yaw_rate = saved
             self.rejected += 1
+            if self._rejected_in_a_row(obs.stamp_s):
+                return self._relocate(obs, gates, t_then, before, d2)
             return SightingResult(False, index, d2)
+        self._rejected_run.clear()
         if self.config.learn_latency and float(
                 np.linalg.norm(self.velocity_world_mps(self.t)[:2])) > 0.25:
             self._learn_latency(z, gates[index], r_noise, now)   # at a hover every latency fits
@@ -632,6 +646,55 @@ class PoseEstimator:
                     x[YAW] = wrap(x[YAW])
         self.accepted += 1
         return SightingResult(True, index, d2, float(np.linalg.norm(self.x[:2] - before)))
+
+    def _rejected_in_a_row(self, stamp_s: float) -> bool:
+        """Note a rejection; tell whether relocate_after of them came in a row, in the window."""
+        c = self.config
+        run = self._rejected_run
+        run.append(stamp_s)
+        while run and stamp_s - run[0] > c.relocate_window_s:
+            run.pop(0)
+        return c.relocate_after > 0 and len(run) >= c.relocate_after
+
+    def _relocate(self, obs: GateObservation, gates: Sequence[GatePose], t_then: float,
+                  before: np.ndarray, d2: float) -> SightingResult:
+        """Move the estimate to where this sighting places the drone; forget the flow bias.
+
+        A run of rejections means the estimate, not the detector, is wrong (a Tello whose
+        optical flow failed flies off while its filter stays confident, and then rejects
+        every sighting that would bring it back). The heading is kept (the gyro's, good to a
+        fraction of a degree a second); of the gates, the one that places the drone nearest
+        the estimate is taken. The position and flow-bias covariances go back to their start
+        values, so the next sightings refine the new place and learn the bias again.
+        """
+        c = self.config
+        x_then = self._state_at(t_then)
+        p = np.asarray(obs.position_m, float)
+        body_to_world = rot2(x_then[YAW])
+        placed = [np.array([*(g.position_m[:2] - body_to_world @ p[:2]),
+                            g.position_m[2] - p[2]]) for g in gates]
+        index = int(np.argmin([np.linalg.norm(q[:2] - x_then[:2]) for q in placed]))
+        dx = np.zeros(N_STATE)
+        dx[:3] = placed[index] - x_then[:3]
+        self.x += dx
+        for when, x in self._history:
+            if when >= t_then:
+                x += dx
+        sigma_p = c.initial_position_sigma_m + c.gate_position_noise_per_m * float(
+            np.linalg.norm(p))
+        for k, var in ((X, sigma_p ** 2), (Y, sigma_p ** 2), (Z, sigma_p ** 2),
+                       (BF, c.bias_sigma_mps ** 2), (BL, c.bias_sigma_mps ** 2)):
+            self.P[k, :] = 0.0
+            self.P[:, k] = 0.0
+            self.P[k, k] = var
+        self.x[BF:BL + 1] = 0.0
+        self._rejected_run.clear()
+        self.relocated += 1
+        # a rewind must not go back past the jump: the filter starts afresh from here
+        self._timeline.clear()
+        self._note("start", None)
+        return SightingResult(True, index, d2, float(np.linalg.norm(self.x[:2] - before)),
+                              relocated=True)
 
     def _learn_latency(self, z: np.ndarray, gate: GatePose, r_noise: np.ndarray,
                        now_s: float) -> None:
