@@ -74,3 +74,14 @@ def test_offline_explain_prints_a_line_per_bar_hit(capsys):
     else:
         assert table[0].startswith("t s") and "est err right m" in table[0]
         assert len(table) == 1 + result["collisions"]
+
+
+def test_a_misspelt_controller_parameter_is_an_error_not_the_default(capsys):
+    """`--param relocate_after=0` (no `racing_line.`) once flew the defaults without a word."""
+    from race_control.offline import fly_offline, main
+
+    with pytest.raises(ValueError, match="did you mean racing_line.relocate_after"):
+        fly_offline("three_gates.yaml", "racing_line", {"relocate_after": 0}, render=False)
+    assert main(["--track", "three_gates.yaml", "--strategy", "racing_line",
+                 "--param", "relocate_after=0"]) == 2
+    assert "has no parameter 'relocate_after'" in capsys.readouterr().err

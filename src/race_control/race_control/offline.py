@@ -213,6 +213,11 @@ def fly_offline(
     unknown = [t for t in truth if t not in TRUTH_PARTS]
     if unknown:
         raise ValueError(f"truth_in_estimate {unknown}: each one of {', '.join(TRUTH_PARTS)}")
+    from .overrides import check_override
+    for key, value in (params or {}).items():
+        reason = check_override("race_controller", key, value)
+        if reason:     # a misspelt key must not fly the defaults unnoticed
+            raise ValueError(f"parameter {key}={value!r}: {reason}")
     # the parameter files' values (a sweep reads them once and passes them), then `params`
     files = files or ParamsSnapshot.read()
     values = {**files.controller, **(params or {})}
@@ -332,6 +337,21 @@ def fly_offline(
     return out
 
 
+def _fly_from_args(a: argparse.Namespace, truth: tuple[str, ...]) -> OfflineResult:
+    return fly_offline(
+        a.track,
+        a.strategy,
+        dict(a.param),
+        lighting=a.lighting,
+        seed=a.seed,
+        timeout_s=a.timeout,
+        realism=a.realism,
+        realism_set=dict(a.realism_set),
+        detector_params=dict(a.detector_set),
+        truth_in_estimate=truth,
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--track", default="three_gates.yaml")
@@ -357,18 +377,11 @@ def main(argv: list[str] | None = None) -> int:
                    "arrives)")
     a = p.parse_args(argv)
     truth = tuple(t for t in a.truth_in_estimate.split(",") if t)
-    r = fly_offline(
-        a.track,
-        a.strategy,
-        dict(a.param),
-        lighting=a.lighting,
-        seed=a.seed,
-        timeout_s=a.timeout,
-        realism=a.realism,
-        realism_set=dict(a.realism_set),
-        detector_params=dict(a.detector_set),
-        truth_in_estimate=truth,
-    )
+    try:
+        r = _fly_from_args(a, truth)
+    except (ValueError, OSError) as exc:
+        print(f"race_control.offline: {exc}", file=sys.stderr)
+        return 2
     err = r.estimate_error_m
     print(
         json.dumps(
