@@ -30,6 +30,9 @@ Inputs:
   after the capture moves with it. The gate
   seen is the one whose predicted sighting is nearest (Mahalanobis); a sighting further than
   `gate_chi2` from every gate is rejected as an outlier (a wrong detection, a wrong gate).
+  A run of `relocate_after` rejections within `relocate_window_s` means the estimate is what
+  is wrong (a flow failure the telemetry does not show): the drone is re-placed where the
+  last of them says, and the filter learns the flow bias again (`_relocate`).
 - the video latency: `learn_latency` keeps, per candidate latency, a running mean of the
   normalised innovation and uses the one that explains the sightings best. It is off by default:
   at a steady speed a latency error looks exactly like an along-track offset, and the search
@@ -663,26 +666,27 @@ class PoseEstimator:
         A run of rejections means the estimate, not the detector, is wrong (a Tello whose
         optical flow failed flies off while its filter stays confident, and then rejects
         every sighting that would bring it back). The heading is kept (the gyro's, good to a
-        fraction of a degree a second); of the gates, the one that places the drone nearest
-        the estimate is taken. The position and flow-bias covariances go back to their start
-        values, so the next sightings refine the new place and learn the bias again.
+        fraction of a degree a second), and so is the height (the time-of-flight sensor's; a
+        sighting's height is its weakest axis); of the gates, the one that places the drone
+        nearest the estimate is taken. The horizontal position and flow-bias covariances go
+        back to their start values, so the next sightings refine the new place and learn the
+        bias again.
         """
         c = self.config
         x_then = self._state_at(t_then)
         p = np.asarray(obs.position_m, float)
         body_to_world = rot2(x_then[YAW])
-        placed = [np.array([*(g.position_m[:2] - body_to_world @ p[:2]),
-                            g.position_m[2] - p[2]]) for g in gates]
-        index = int(np.argmin([np.linalg.norm(q[:2] - x_then[:2]) for q in placed]))
+        placed = [g.position_m[:2] - body_to_world @ p[:2] for g in gates]
+        index = int(np.argmin([np.linalg.norm(q - x_then[:2]) for q in placed]))
         dx = np.zeros(N_STATE)
-        dx[:3] = placed[index] - x_then[:3]
+        dx[:2] = placed[index] - x_then[:2]
         self.x += dx
         for when, x in self._history:
             if when >= t_then:
                 x += dx
         sigma_p = c.initial_position_sigma_m + c.gate_position_noise_per_m * float(
             np.linalg.norm(p))
-        for k, var in ((X, sigma_p ** 2), (Y, sigma_p ** 2), (Z, sigma_p ** 2),
+        for k, var in ((X, sigma_p ** 2), (Y, sigma_p ** 2),
                        (BF, c.bias_sigma_mps ** 2), (BL, c.bias_sigma_mps ** 2)):
             self.P[k, :] = 0.0
             self.P[:, k] = 0.0
