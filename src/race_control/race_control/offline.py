@@ -337,21 +337,6 @@ def fly_offline(
     return out
 
 
-def _fly_from_args(a: argparse.Namespace, truth: tuple[str, ...]) -> OfflineResult:
-    return fly_offline(
-        a.track,
-        a.strategy,
-        dict(a.param),
-        lighting=a.lighting,
-        seed=a.seed,
-        timeout_s=a.timeout,
-        realism=a.realism,
-        realism_set=dict(a.realism_set),
-        detector_params=dict(a.detector_set),
-        truth_in_estimate=truth,
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--track", default="three_gates.yaml")
@@ -378,7 +363,10 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     truth = tuple(t for t in a.truth_in_estimate.split(",") if t)
     try:
-        r = _fly_from_args(a, truth)
+        r = fly_offline(a.track, a.strategy, dict(a.param), lighting=a.lighting, seed=a.seed,
+                        timeout_s=a.timeout, realism=a.realism,
+                        realism_set=dict(a.realism_set), detector_params=dict(a.detector_set),
+                        truth_in_estimate=truth)
     except (ValueError, OSError) as exc:
         print(f"race_control.offline: {exc}", file=sys.stderr)
         return 2
