@@ -217,6 +217,10 @@
     racing_line.marker_bearing_max_deg: 20.0
     # ... until this far before the gate (closer, the marker is below the view)
     racing_line.marker_hold_m: 0.35
+    # the path crosses each gate this far from its centre toward its marker, in height only
+    # (the ToF holds the height to ~1 cm; across, the flow bias moves the drone): the marker,
+    # below the centre, then leaves the view nearer the gate
+    racing_line.cross_toward_marker_m: 0.0
     # fly_through for the last this before a gate: the detector also looks for the next one,
     # and a strategy switch waits
     racing_line.pass_zone_m: 0.7

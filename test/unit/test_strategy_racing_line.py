@@ -35,11 +35,12 @@ def test_the_path_goes_through_every_gate_along_its_normal(track):
 
 
 def fly(strategy, track, *, duration_s=30.0, latency_s=0.25, bias=(0.05, -0.05),
-        blackout=None, dt=0.01):
+        blackout=None, dt=0.01, seen_at=None):
     """Fly the kinematic drone; sightings delayed by latency_s.
 
     10 Hz telemetry reads the truth plus a body bias. Returns passes [(gate, offset)], the
-    smallest commanded speed between the first and the last pass, the phases.
+    smallest commanded speed between the first and the last pass, the phases. `seen_at`, a
+    dict, gets for each gate the nearest distance before its plane its marker was in view at.
     """
     drone = KinematicDrone(position=track.start_position + np.array([0, 0, 0.9]),
                            yaw=track.start_yaw_rad)
@@ -58,6 +59,10 @@ def fly(strategy, track, *, duration_s=30.0, latency_s=0.25, bias=(0.05, -0.05),
         if t >= next_frame:
             next_frame += 1 / 30
             seen = [g for g in track.gates if marker_visible(g, drone.position, drone.yaw)]
+            if seen_at is not None:
+                for g in seen:
+                    k, before_m = track.gates.index(g), -g.to_gate_frame(drone.position)[0]
+                    seen_at[k] = min(seen_at.get(k, math.inf), before_m)
             if blackout and blackout[0] <= t < blackout[1]:
                 seen = []
             if seen:
@@ -95,6 +100,36 @@ def test_flies_every_gate_in_order_without_stopping(track):
     assert min_speed >= strategy.config.min_speed_mps * 0.9, "it stopped between gates"
     assert {"approach", "fly_through", "done"} <= set(phases)
     assert t_end < 12.0, f"lap took {t_end:.1f} s"
+
+
+def test_crossing_toward_the_marker_keeps_it_in_view_nearer_the_gate(track):
+    """cross_toward_marker_m: each gate crossed 7 cm below its centre, toward its marker.
+
+    The marker sits 0.19 m below the centre and leaves the view at the bottom first; the
+    height is the ToF's (held to ~1 cm in the realistic sim), so lowering the crossing costs
+    little clearance while the marker stays in view nearer the gate: less of the gate flown
+    blind on a flow bias the filter has not learned.
+    """
+    def race(cross_m: float):
+        s = make_strategy("racing_line", {**PARAMS, "racing_line.cross_toward_marker_m": cross_m},
+                          gates_total=3)
+        seen: dict[int, float] = {}
+        passes, _, _, _ = fly(s, track, bias=(0.0, 0.0), seen_at=seen)
+        assert [k for k, _ in passes] == [0, 1, 2]
+        return [u for _, (_, u) in passes], [seen[k] for k in range(3)]
+
+    up_centre, seen_centre = race(0.0)
+    up_low, seen_low = race(0.07)
+    assert all(abs(u) < 0.02 for u in up_centre), up_centre
+    assert all(abs(u + 0.07) < 0.02 for u in up_low), up_low
+    clearance = track.gates[0].inner_half - 0.09
+    assert all(abs(u) < clearance - 0.03 for u in up_low)     # still 4 cm from the bottom bar
+    # the marker in view until at least 10 cm nearer every gate (0.43 m against 0.60 m here)
+    assert all(low < centre - 0.10 for low, centre in zip(seen_low, seen_centre)), (
+        seen_low, seen_centre)
+    with pytest.raises(ValueError, match="cross_toward_marker_m"):
+        make_strategy("racing_line", {**PARAMS, "racing_line.cross_toward_marker_m": 0.3},
+                      gates_total=3)
 
 
 def test_lost_without_sightings_hovers_then_recovers(track):

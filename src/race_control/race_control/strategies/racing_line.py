@@ -101,6 +101,11 @@ class RacingLineConfig:
     marker_hold_m: float = param(
         0.35, "... until this far before the gate (closer, the marker is below the view)",
         DISTANCE)
+    cross_toward_marker_m: float = param(
+        0.0, "the path crosses each gate this far from its centre toward its marker, in "
+        "height only (the ToF holds the height to ~1 cm; across, the flow bias moves the "
+        "drone): the marker, below the centre, then leaves the view nearer the gate",
+        (0.0, 0.15))
     pass_zone_m: float = param(
         0.7, "fly_through for the last this before a gate: the detector also looks for the "
         "next one, and a strategy switch waits", DISTANCE)
@@ -147,7 +152,7 @@ class RacingLineConfig:
                              f"({self.lead_s}) and must not exceed it")
         for name in ("lookahead_time_s", "lead_s", "dead_time_s", "align_m", "pass_margin_m",
                      "cross_track_gain", "replan_correction_m", "marker_bearing_max_deg",
-                     "marker_hold_m"):
+                     "marker_hold_m", "cross_toward_marker_m"):
             require_positive(name, getattr(self, name), allow_zero=True)
         if self.max_speed_mps > MAX_SPEED_MPS * 1.5:
             raise ValueError(f"max_speed_mps must be <= {MAX_SPEED_MPS * 1.5}, "
@@ -310,11 +315,20 @@ class RacingLineStrategy(PhasedStrategy):
         est = self.estimate
         direction = velocity if np.linalg.norm(velocity[:2]) > 0.2 else np.array(
             [math.cos(est.yaw_rad), math.sin(est.yaw_rad), 0.0])
-        gates = [(g.position_m, g.yaw_rad) for g in self.course.gates]
+        gates = [(self._crossing(k), g.yaw_rad) for k, g in enumerate(self.course.gates)]
         self.path = plan_path(position, direction, gates, self.gates_passed, self.config.planner)
         self.path_version += 1
         self._index = 0
         self._replan = False
+
+    def _crossing(self, k: int) -> np.ndarray:
+        """Return where the path crosses gate k: its centre, moved toward its marker in height."""
+        g, marker = self.course.gates[k], self.course.markers_m[k]
+        point = g.position_m.astype(float).copy()
+        if marker is not None and self.config.cross_toward_marker_m > 0.0:
+            dz = float(marker[2] - point[2])
+            point[2] += math.copysign(min(self.config.cross_toward_marker_m, abs(dz)), dz)
+        return point
 
     def _track(self, now_s: float) -> VelocityCommand:
         cfg, est = self.config, self.estimate
