@@ -15,8 +15,9 @@ NOBLE_STAMP := $(NOBLE_VENV)/.setup-stamp
 # python3.12 on PATH, else pyenv's 3.12 (pyenv's shim for a version that is not selected fails)
 PYTHON_NOBLE ?= $(shell for p in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/bin/python3.12; \
 	do $$p -c '' 2>/dev/null && { echo $$p; break; }; done)
-# What `make test` flies there: one closed-loop race on three_gates.yaml.
-NOBLE_RACE := test/integration/test_race_sim.py::test_each_strategy_flies_three_gates[drone_frame]
+# What `make test` flies there: one closed-loop race on three_gates.yaml, by racing_line (its
+# estimator, planner and the nav_msgs it publishes on noble's numpy and OpenCV).
+NOBLE_RACE := test/integration/test_race_racing_line.py
 # On OpenCV 4.6 only: tracked and full-frame detection agree to 0.01-0.03 px in the corners
 # (0.005-0.01 px on 5.0, whose contour corners start both paths closer), and near-frontal that
 # moves the rotation by up to 2.6 deg (0.4 deg on 5.0; 8 seeds) against the test's 0.5 deg;

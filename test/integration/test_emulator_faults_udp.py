@@ -23,7 +23,12 @@ from test_driver_emulator import events, Link, start_emulator, wait_for, wire
 
 from race_control.processes import start_process
 
-FAULT_AFTER_TAKEOFF_S = 6.0  # the approach to gate 0: after the climb, before the gate
+#: the approach to gate 0: after the climb, ~2 s before racing_line passes it (7.1 s after the
+#: takeoff here; at 6.0 s the 0.7 s flown blind before the hover still carried it through)
+FAULT_AFTER_TAKEOFF_S = 5.0
+#: racing_line: what a fault does to a race is the guard's, not the strategy's, and its lap is a
+#: third of drone_frame's
+STRATEGY = "racing_line"
 IMAGE_TIMEOUT_S = 0.7  # params/race_controller.yaml blind.image_timeout_s
 LAND_AFTER_S = 2.0  # blind.land_after_s
 HOVER = "rc 0 0 0 0"
@@ -55,7 +60,7 @@ def fly(tmp_path: Path, ros_domain: int, processes, repo: Path, *emulator_args: 
     assert wait_for(lambda: "Tello emulator on" in emulator.log_text(), 120.0), emulator.log_text()
     out = tmp_path / "race"
     argv = [
-        sys.executable, "-m", "race_control.runner", "tello",
+        sys.executable, "-m", "race_control.runner", "tello", "--strategy", STRATEGY,
         "--drone-ip", link.drone_ip, "--track", str(track), "--out", str(out),
         "--domain-id", str(ros_domain), "--no-video", "--no-record", "--timeout", "90",
         "--quiet",

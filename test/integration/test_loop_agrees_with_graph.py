@@ -24,7 +24,7 @@ REPO = Path(__file__).resolve().parents[2]
 LAP_TOLERANCE = 0.10
 
 
-@pytest.mark.parametrize("strategy", ["gate_frame", "drone_frame"])
+@pytest.mark.parametrize("strategy", ["gate_frame", "racing_line"])
 def test_offline_loop_and_graph_agree_on_passes_and_lap(ros_env, tmp_path, strategy):
     track = str(REPO / "params" / "tracks" / "three_gates.yaml")
     argv = [
@@ -57,6 +57,7 @@ def test_offline_loop_and_graph_agree_on_passes_and_lap(ros_env, tmp_path, strat
     loop = fly_offline(track, strategy, lighting="daylight", seed=1, timeout_s=75.0)
     assert loop.gates_passed == graph["gates_passed"] == graph["gates_total"]
     assert graph["lap_time_s"] is not None and loop.lap_time_s is not None
+    print(f"\n{strategy} lap: loop {loop.lap_time_s:.2f} s, graph {graph['lap_time_s']:.2f} s")
     assert loop.lap_time_s == pytest.approx(graph["lap_time_s"], rel=LAP_TOLERANCE), (
         f"lap: loop {loop.lap_time_s:.2f} s, graph {graph['lap_time_s']:.2f} s"
     )

@@ -4,7 +4,11 @@ What the stack does when its eyes fail (hover, then land; never fly on blind), w
 runner's exit code.
 
 The faults fly the ideal world, so what is measured is the fault's effect alone; the sim time
-at which a fault strikes (8 s) is during the approach to gate 0 (the race starts at ~3.2 s).
+at which a fault strikes (8 s) is during drone_frame's approach to gate 0 (the race starts at
+~3.2 s) and just before racing_line passes gate 0 (at 8.7-9.4 s), so that racing_line flies
+gates 1 and 2 through the fault. The races that must go on through a fault (a latency spike,
+dropped frames, telemetry that stops) are flown by racing_line: the one strategy that also
+steers on the telemetry, and a third of drone_frame's lap.
 """
 from __future__ import annotations
 
@@ -81,7 +85,7 @@ def test_a_latency_spike_hovers_and_the_race_goes_on(ros_env, tmp_path):
     out = tmp_path / "spike"
     # frames captured in [8, 8.5) s arrive 1.5 s late, and the stream keeps its order: ~2 s
     # without a new image, then old pictures with fresh stamps
-    proc = run_race(ros_env, out, "--realism", "ideal", "--strategy", "drone_frame",
+    proc = run_race(ros_env, out, "--realism", "ideal", "--strategy", "racing_line",
                     *sim_params(fault_latency_spike_at_s=FAULT_AT_S, fault_latency_spike_s=1.5,
                                 fault_latency_spike_duration_s=0.5))
     timeline = phases(out)
@@ -95,7 +99,7 @@ def test_a_latency_spike_hovers_and_the_race_goes_on(ros_env, tmp_path):
 
 def test_twenty_percent_of_frames_dropped_still_passes_the_gates(ros_env, tmp_path):
     out = tmp_path / "drops"
-    proc = run_race(ros_env, out, "--realism", "ideal", "--strategy", "gate_frame",
+    proc = run_race(ros_env, out, "--realism", "ideal", "--strategy", "racing_line",
                     *sim_params(fault_frame_drop_pct=20.0))
     report = json.loads((out / "report.json").read_text())
     assert report["gates_passed"] / report["gates_total"] >= 0.9, report
@@ -106,7 +110,7 @@ def test_twenty_percent_of_frames_dropped_still_passes_the_gates(ros_env, tmp_pa
 def test_telemetry_that_stops_does_not_stop_the_race(ros_env, probe, tmp_path):
     probe.subscribe(String, "/tello/state_raw", qos=10)
     out = tmp_path / "telemetry"
-    proc = run_race(ros_env, out, "--realism", "ideal", "--strategy", "drone_frame",
+    proc = run_race(ros_env, out, "--realism", "ideal", "--strategy", "racing_line",
                     *sim_params(fault_telemetry_stop_at_s=FAULT_AT_S))
     assert proc.returncode == 0, f"exit {proc.returncode}"
     # ~10 Hz until the fault at 8 s sim time (sim time runs from the sim's start), then nothing

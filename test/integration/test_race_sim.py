@@ -101,24 +101,26 @@ def test_each_strategy_flies_three_gates(ros_env, tmp_path, strategy):
 def test_switching_strategy_mid_flight_still_finishes(ros_env, tmp_path):
     """drone_frame takes off and approaches gate 0, then the strategy is switched at runtime.
 
-    4 s after start the controller's `strategy` parameter is set to gate_frame over the parameter
-    service (what `ros2 param set` does): the drone hovers, then gate_frame flies the whole track.
+    4 s after start the controller's `strategy` parameter is set to racing_line over the
+    parameter service (what `ros2 param set` does): the drone hovers, then racing_line, which
+    starts from no estimate mid-flight, places the drone from its first sighting and flies the
+    whole track. (test_race_controller_node.py switches between the paper's two.)
     """
     out = tmp_path / "switch"
     proc = run_race(
-        ros_env, out, "--strategy", "drone_frame", "--switch-strategy-at", "4:gate_frame"
+        ros_env, out, "--strategy", "drone_frame", "--switch-strategy-at", "4:racing_line"
     )
     assert proc.returncode == 0, f"exit {proc.returncode}"
-    assert "switch strategy to gate_frame: ok" in proc.stdout
+    assert "switch strategy to racing_line: ok" in proc.stdout
     check_report_against_events(out, "drone_frame")
     timeline = [json.loads(line) for line in (out / "phases.jsonl").read_text().splitlines()]
     names = [p["phase"] for p in timeline]
     assert "drone_frame:approach" in names
-    i = names.index("gate_frame:switching")
-    assert names[i + 1] == "gate_frame:go_to_pivot"  # hover first, then its first phase
-    assert "gate_frame:fly_through" in names[i:]
+    i = names.index("racing_line:switching")
+    assert names[i + 1] == "racing_line:approach"  # hover first, then its first phase
+    assert "racing_line:fly_through" in names[i:]
     passes = [e for e in read_events(out / "events.jsonl") if e["type"] == "gate_passed"]
-    assert passes[-1]["t"] > timeline[i]["t"]  # gate_frame flew at least the last gate
+    assert passes[0]["t"] > timeline[i]["t"]  # racing_line flew every gate
 
 
 def _node_pid(module: str, domain_id: int) -> int | None:

@@ -2,7 +2,9 @@
 
 The emulator's referee (not the runner) says whether each gate was passed: it flies the same
 SimWorld as the sim, behind SDK 2.0 and an H.264 stream, so this is the closest we get to a
-real flight without a drone.
+real flight without a drone. Flown by racing_line: besides the images and rc, it needs the
+driver's telemetry (the velocity estimate, attitude and height, decoded from the state
+datagrams), so the race uses every stream a real Tello gives.
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ def test_race_through_driver_and_emulator(tmp_path, ros_domain, processes, repo)
         "-m",
         "race_control.runner",
         "tello",
+        "--strategy",
+        "racing_line",
         "--drone-ip",
         link.drone_ip,
         "--track",

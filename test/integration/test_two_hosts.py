@@ -69,6 +69,9 @@ def _race_argv(graph: str, out: Path) -> list[str]:
         "sim",
         "--graph",
         graph,
+        # the fastest lap: what is tested is the link, and the eavesdropper's 20 s cover it
+        "--strategy",
+        "racing_line",
         "--track",
         str(REPO / "params" / "tracks" / "three_gates.yaml"),
         "--lighting",
