@@ -34,8 +34,10 @@ NS = "/tello"
 #: drops that gate from the next plan): a gate is "ahead" of a path until this long before
 #: the referee's pass
 PASS_MARGIN_S = 0.5
-#: how close a plan passes to the centre of every gate ahead (an opening is 0.4 m wide)
-PATH_TO_GATE_M = 0.15
+#: how close a plan passes to the centre of every gate ahead: through it (a plan made within
+#: the straight run before a gate once crossed it by offset x 0.6 / (0.6 + distance) off
+#: centre, 7 cm for 12 cm at 0.4 m; with 0.15 m here then, this test could not see it)
+PATH_TO_GATE_M = 0.02
 
 
 def distance_to_polyline(point: np.ndarray, line: np.ndarray) -> float:

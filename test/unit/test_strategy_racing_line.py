@@ -34,6 +34,31 @@ def test_the_path_goes_through_every_gate_along_its_normal(track):
     assert np.all(np.diff(path.next_gate) >= 0)
 
 
+def test_a_path_planned_near_a_gate_still_goes_through_its_centre(track):
+    """Re-planned inside the straight run before a gate (a sighting moved the estimate there).
+
+    The drone 0.4 m before gate 0 and 0.12 m to its right: the new path must still cross the
+    gate at its centre along its normal. (It used to run straight from the drone to the point
+    straight_m past the gate, crossing 7 cm right of the centre: with the guard's 0.09 m the
+    drone then had 4 cm left to the bar, and the cross-track term held it on that line.)
+    """
+    g = track.gates[0]
+    right = np.array([math.sin(g.yaw_rad), -math.cos(g.yaw_rad), 0.0])
+    for before_m, off_m in ((0.4, 0.12), (0.2, -0.1), (0.55, 0.05)):
+        start = g.position - before_m * g.normal + off_m * right
+        path = plan_path(start, g.normal, [(p.position, p.yaw_rad) for p in track.gates], 0)
+        assert np.linalg.norm(path.points[0] - start) < 1e-9          # from where the drone is
+        along = (path.points - g.position) @ g.normal
+        i = int(np.argmin(np.abs(along)))
+        assert abs((path.points[i] - g.position) @ right) < 0.01, (before_m, off_m)
+        assert path.tangents[i] @ g.normal > 0.99
+        assert set(path.next_gate[along < -0.01]) == {0}                # gate 0 next until it
+    # past the gate's plane (not yet counted): on along the normal from where it is
+    start = g.position + 0.03 * g.normal + 0.05 * right
+    path = plan_path(start, g.normal, [(p.position, p.yaw_rad) for p in track.gates], 0)
+    assert np.linalg.norm(path.points[0] - start) < 1e-9
+
+
 def fly(strategy, track, *, duration_s=30.0, latency_s=0.25, bias=(0.05, -0.05),
         blackout=None, dt=0.01, seen_at=None):
     """Fly the kinematic drone; sightings delayed by latency_s.
@@ -406,4 +431,9 @@ def test_blind_near_a_gate_it_flies_through_rather_than_slowing(track):
     assert slow == pytest.approx(0.25, abs=0.03)                   # the sigma_k rule alone
     assert forward(1.0, None, 0.6) == pytest.approx(0.6, abs=0.05)    # never sighted: blind
     assert forward(1.0, 0.5, 0.6) == pytest.approx(0.6, abs=0.05)     # 0.5 s > blind_after_s
-    assert forward(1.0, 0.9, 0.6) == pytest.approx(slow, abs=0.01)    # 0.1 s ago: in view
+    # 0.1 s ago: in view, the sigma_k rule alone. Compared with the same sighting and the rule
+    # off: the sighting re-planned the path from where it put the drone (0.38 m on and 5 cm
+    # aside, dead-reckoned 0.9 s on the command) before the test put it back
+    in_view = forward(1.0, 0.9, 0.0)
+    assert in_view == pytest.approx(slow, abs=0.03)
+    assert forward(1.0, 0.9, 0.6) == pytest.approx(in_view, abs=0.01)
