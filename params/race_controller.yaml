@@ -187,8 +187,10 @@
     racing_line.lookahead_m: 0.25
     # ... plus this times the speed
     racing_line.lookahead_time_s: 0.3
-    # m/s toward the path per metre off it (1/s)
-    racing_line.cross_track_gain: 1.0
+    # m/s toward the path per metre off it (1/s). The Tello holds its biased velocity estimate
+    # at the command, so the drone stays off the path by the unlearned flow bias / this: 1.0
+    # left 6-12 cm at the bar hits (under real, 30 seeds)
+    racing_line.cross_track_gain: 2.2
     # this fraction of the estimated flow bias is added to the command (the Tello flies its
     # biased velocity estimate to the command; 0: the cross-track term alone pulls the drone
     # back, behind by bias / cross_track_gain; with the true bias, 1 gains 13 points of gates

@@ -424,6 +424,9 @@ def test_blind_near_a_gate_it_flies_through_rather_than_slowing(track):
             s.step(observation_from_optical(sighted_s, p, r), sighted_s)
             assert s.last_sighting.accepted and s.last_sighting.gate_index == 0
             s.estimate.impose(position_m=at, yaw_rad=g.yaw_rad)
+            # the sighting re-planned from where it put the drone (0.38 m on and 5 cm aside,
+            # dead-reckoned 0.9 s on the command): plan again from where the test puts it
+            s.path = None
         s.estimate.P[:3, :3] = np.diag([0.02, 0.1, 0.02]) ** 2   # 0.1 m across the gate
         return s.step(None, now_s).forward_mps
 
@@ -431,9 +434,4 @@ def test_blind_near_a_gate_it_flies_through_rather_than_slowing(track):
     assert slow == pytest.approx(0.25, abs=0.03)                   # the sigma_k rule alone
     assert forward(1.0, None, 0.6) == pytest.approx(0.6, abs=0.05)    # never sighted: blind
     assert forward(1.0, 0.5, 0.6) == pytest.approx(0.6, abs=0.05)     # 0.5 s > blind_after_s
-    # 0.1 s ago: in view, the sigma_k rule alone. Compared with the same sighting and the rule
-    # off: the sighting re-planned the path from where it put the drone (0.38 m on and 5 cm
-    # aside, dead-reckoned 0.9 s on the command) before the test put it back
-    in_view = forward(1.0, 0.9, 0.0)
-    assert in_view == pytest.approx(slow, abs=0.03)
-    assert forward(1.0, 0.9, 0.6) == pytest.approx(in_view, abs=0.01)
+    assert forward(1.0, 0.9, 0.6) == pytest.approx(slow, abs=0.01)    # 0.1 s ago: in view

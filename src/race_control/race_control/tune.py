@@ -47,7 +47,7 @@ DEFAULT_SPACES: dict[str, dict[str, tuple[float, float]]] = {
         "racing_line.max_speed_mps": (0.4, 1.2),
         "racing_line.max_lateral_accel_mps2": (0.6, 2.0),
         "racing_line.lead_s": (0.3, 0.8),   # at least dead_time_s
-        "racing_line.cross_track_gain": (0.5, 2.0),
+        "racing_line.cross_track_gain": (0.5, 4.0),
         "racing_line.sigma_k": (1.0, 3.0),
         "racing_line.slow_zone_m": (0.6, 2.0),
         "racing_line.straight_m": (0.3, 1.0),

@@ -70,7 +70,10 @@ class RacingLineConfig:
         0.6, "the sharpest curve within this much path ahead sets the speed", DISTANCE)
     lookahead_m: float = param(0.25, "steer toward the path point this far ahead ...", DISTANCE)
     lookahead_time_s: float = param(0.3, "... plus this times the speed", DURATION)
-    cross_track_gain: float = param(1.0, "m/s toward the path per metre off it (1/s)", GAIN)
+    cross_track_gain: float = param(
+        2.2, "m/s toward the path per metre off it (1/s). The Tello holds its biased velocity "
+        "estimate at the command, so the drone stays off the path by the unlearned flow bias / "
+        "this: 1.0 left 6-12 cm at the bar hits (under real, 30 seeds)", GAIN)
     bias_feedforward: float = param(
         0.0, "this fraction of the estimated flow bias is added to the command (the Tello "
         "flies its biased velocity estimate to the command; 0: the cross-track term alone "
