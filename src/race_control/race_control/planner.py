@@ -115,21 +115,14 @@ def plan_path(start_m: Sequence[float], start_direction: Sequence[float],
         a = config.straight_m
         # along-normal position of where we are: already inside the straight piece?
         along = float((pos - centre) @ n)
-        if -a < along < a and k == first_gate:
-            entry = pos
-            if along < 0.0:
-                # before the gate: curve to its centre, arriving along the normal. A straight
-                # line from here to the end of the straight piece crossed the gate off centre
-                # by offset x straight_m / (straight_m + distance): 7 cm for 12 cm at 0.4 m
-                chord = float(np.linalg.norm(centre - pos))
-                if chord > 1e-6:
-                    m = config.tangent_scale * chord
-                    curve = _hermite(pos, centre, d * m, n * m, sp)
-                    pieces.append(curve[:-1])
-                    labels.append(np.full(len(curve) - 1, k))
-                entry = centre
+        inside = -a < along < a and k == first_gate
+        if inside and along >= 0.0:
+            entry = pos             # past its plane, not yet counted: on along the normal
         else:
-            entry = centre - a * n
+            # curve to where the straight piece starts, or, already inside it, to the centre:
+            # a straight line from there to the piece's end crossed the gate off centre by
+            # offset x straight_m / (straight_m + distance), 7 cm for 12 cm at 0.4 m
+            entry = centre if inside else centre - a * n
             chord = float(np.linalg.norm(entry - pos))
             if chord > 1e-6:
                 m = config.tangent_scale * chord
