@@ -119,8 +119,11 @@ def test_the_childs_watchdog_hovers_when_cmd_vel_stops():
         rc.set_target(FORWARD)
         time.sleep(0.6)
         got = [(t, text) for t, text, _ in drone.received if t > t0]
-        hovers = [t for t, text in got if text == "rc 0 0 0 0"]
-        assert any(text == "rc 0 30 0 0" for _, text in got)
+        moving = [t for t, text in got if text == "rc 0 30 0 0"]
+        assert moving
+        # the child streams hover until it reads the target, so one of those can land just
+        # after t0: the watchdog's hover is the first one after the drone moved
+        hovers = [t for t, text in got if text == "rc 0 0 0 0" and t > moving[0]]
         assert hovers and 0.24 <= hovers[0] - t0 <= 0.35
         rc.deactivate()
         assert rc.watchdog_hovers == 1
