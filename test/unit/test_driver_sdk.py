@@ -244,7 +244,9 @@ def test_rc_watchdog_hovers_at_the_timeout_not_at_the_next_tick():
         t0 = time.monotonic()
         rc.set_target(RcCommand(10, 0, 0, 0))
         time.sleep(0.6)
-        hovers = [t for t, c in rec.sent if c == HOVER and t > t0]
+        moving = [t for t, c in rec.sent if c == RcCommand(10, 0, 0, 0)]
+        # a tick that read the hover target just before set_target can send it after t0
+        hovers = [t for t, c in rec.sent if c == HOVER and moving and t > moving[0]]
         assert hovers and 0.249 <= hovers[0] - t0 <= 0.37
         assert rc.watchdog_hovers == 1
     finally:
