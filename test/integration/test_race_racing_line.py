@@ -49,6 +49,19 @@ def distance_to_polyline(point: np.ndarray, line: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(a + u[:, None] * ab - point, axis=1)))
 
 
+def crossing(gate, toward_marker_m: float) -> np.ndarray:
+    """Return where a plan crosses `gate`.
+
+    Its centre, moved toward its marker in height by up to `racing_line.cross_toward_marker_m`:
+    computed here from the track as the parameter's description says, not by the strategy.
+    """
+    point = np.asarray(gate.position, float).copy()
+    if gate.has_marker and toward_marker_m > 0.0:
+        dz = float(gate.marker_center[2] - point[2])
+        point[2] += math.copysign(min(toward_marker_m, abs(dz)), dz)
+    return point
+
+
 def stamp_s(header) -> float:
     return header.stamp.sec + header.stamp.nanosec * 1e-9
 
@@ -106,10 +119,12 @@ def test_racing_line_publishes_its_estimate_and_path_and_reports_the_error(
         assert all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w))
         assert math.hypot(q.x, q.y, q.z, q.w) == pytest.approx(1.0, abs=1e-6)
 
-    # planned_path: in `world`, finite, through the centre of every gate still ahead
+    # planned_path: in `world`, finite, through the crossing of every gate still ahead
     passes = {e["gate"]: e["t"] for e in read_events(out / "events.jsonl")
               if e["type"] == "gate_passed"}
     gates = load_track(TRACK).gates
+    toward_m = parameters_from_yaml(REPO / "params" / "race_controller.yaml")[
+        "racing_line.cross_toward_marker_m"]
     paths = [m for _, m in probe.snapshot(f"{NS}/planned_path")]
     assert paths, "no planned_path message"
     checked = 0
@@ -122,7 +137,7 @@ def test_racing_line_publishes_its_estimate_and_path_and_reports_the_error(
         for gate in gates:
             if passes[gate.index] - PASS_MARGIN_S < t:
                 continue            # passed (or about to be): the plan may have dropped it
-            d = distance_to_polyline(gate.position, line)
+            d = distance_to_polyline(crossing(gate, toward_m), line)
             assert d < PATH_TO_GATE_M, f"path at t={t:.2f} s misses gate {gate.index} by {d} m"
             checked += 1
     # the first plan (before gate 0) goes through all three gates
