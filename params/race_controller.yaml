@@ -220,8 +220,9 @@
     # ... until this far before the gate (closer, the marker is below the view)
     racing_line.marker_hold_m: 0.35
     # the path crosses each gate this far from its centre toward its marker, in height only
-    # (the ToF holds the height to ~1 cm; across, the flow bias moves the drone): the marker,
-    # below the centre, then leaves the view nearer the gate
+    # (the ToF holds the height: every pass of 30 offline races within 3 cm of the plan;
+    # across, the flow bias moves the drone): the marker, below the centre, then leaves the
+    # view nearer the gate
     racing_line.cross_toward_marker_m: 0.0
     # fly_through for the last this before a gate: the detector also looks for the next one,
     # and a strategy switch waits

@@ -106,8 +106,9 @@ class RacingLineConfig:
         DISTANCE)
     cross_toward_marker_m: float = param(
         0.0, "the path crosses each gate this far from its centre toward its marker, in "
-        "height only (the ToF holds the height to ~1 cm; across, the flow bias moves the "
-        "drone): the marker, below the centre, then leaves the view nearer the gate",
+        "height only (the ToF holds the height: every pass of 30 offline races within 3 cm of "
+        "the plan; across, the flow bias moves the drone): the marker, below the centre, "
+        "then leaves the view nearer the gate",
         (0.0, 0.15))
     pass_zone_m: float = param(
         0.7, "fly_through for the last this before a gate: the detector also looks for the "
