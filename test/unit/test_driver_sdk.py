@@ -245,8 +245,9 @@ def test_rc_watchdog_hovers_at_the_timeout_not_at_the_next_tick():
         rc.set_target(RcCommand(10, 0, 0, 0))
         time.sleep(0.6)
         moving = [t for t, c in rec.sent if c == RcCommand(10, 0, 0, 0)]
+        assert moving
         # a tick that read the hover target just before set_target can send it after t0
-        hovers = [t for t, c in rec.sent if c == HOVER and moving and t > moving[0]]
+        hovers = [t for t, c in rec.sent if c == HOVER and t > moving[0]]
         assert hovers and 0.249 <= hovers[0] - t0 <= 0.37
         assert rc.watchdog_hovers == 1
     finally:
