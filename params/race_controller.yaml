@@ -322,6 +322,12 @@
     # not by the previous interval's rate (that lagged one interval, 0.1 s: 3 deg at 30 deg/s,
     # 10 cm across a gate 2 m away)
     racing_line.yaw_at_telemetry: true
+    # between state messages (10 Hz, in whole dm/s), carry the Tello's velocity on through its
+    # response to the commands sent (the controller's dead_time_s and response_time_s), not
+    # hold the last message's: a held message is up to 0.1 s old while the drone weaves, and
+    # that error is as large as the flow bias (0.07 m/s rms across the flight, 0.03
+    # extrapolated; three_gates, artificial light)
+    racing_line.extrapolate_telemetry: false
     # fuse a sighting at its capture instant: go back to the filter's state then, update, and
     # dead-reckon again on the telemetry since (exact; it learns a wandering flow bias the
     # default cannot). Off: the innovation of then corrects the state of now with the

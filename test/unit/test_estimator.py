@@ -395,3 +395,40 @@ def test_the_heading_follows_the_tellos_yaw_through_a_turn_without_lag():
 
     assert worst_lag_deg(True) < 1e-6
     assert worst_lag_deg(False) > 2.5
+
+
+def test_between_state_messages_the_velocity_follows_the_commands_not_the_last_message():
+    """extrapolate_telemetry: a step in the command, read back at 10 Hz in whole dm/s.
+
+    The Tello's own velocity estimate follows a forward/left command of 0.8 / -0.4 m/s after
+    a 0.3 s dead time with a 0.2 s lag (what racing_line's dead_time_s and response_time_s
+    say). Held, the last message is up to 0.1 s old while the drone accelerates at up to
+    4 m/s^2; carried on through that response, only the dm/s rounding is left.
+    """
+    dead, lag = 0.3, 0.2
+    command = VelocityCommand(forward_mps=0.8, left_mps=-0.4)
+    step_at = 1.0
+
+    def tello_velocity(t: float) -> np.ndarray:
+        if t < step_at + dead:
+            return np.zeros(2)
+        return np.array([0.8, -0.4]) * (1.0 - math.exp(-(t - step_at - dead) / lag))
+
+    def worst_error_mps(on: bool) -> float:
+        est = PoseEstimator(EstimatorConfig(extrapolate_telemetry=on), dead_time_s=dead,
+                            response_time_s=lag)
+        est.reset(0.0, [0.0, 0.0, 1.0], 0.0)
+        est.on_command(VelocityCommand(), 0.0)
+        est.on_command(command, step_at)
+        worst = 0.0
+        for k in range(1, 301):                          # 3 s at 100 Hz
+            t = 0.01 * k
+            if k % 10 == 0:
+                reading = np.round(tello_velocity(t) * 10.0) / 10.0
+                est.on_telemetry(Telemetry(t, np.array([*reading, 0.0]), 0.0, height_m=1.0))
+            v = est.velocity_world_mps(t)[:2]
+            worst = max(worst, float(np.linalg.norm(v - tello_velocity(t))))
+        return worst
+
+    assert worst_error_mps(True) < 0.08       # the rounding: half a dm/s per axis
+    assert worst_error_mps(False) > 0.3       # a held message in the steepest 0.1 s

@@ -172,6 +172,12 @@ class EstimatorConfig:
         True, "at each state message, turn the heading by what the Tello's yaw turned since the "
         "last, not by the previous interval's rate (that lagged one interval, 0.1 s: 3 deg "
         "at 30 deg/s, 10 cm across a gate 2 m away)")
+    extrapolate_telemetry: bool = param(
+        False, "between state messages (10 Hz, in whole dm/s), carry the Tello's velocity on "
+        "through its response to the commands sent (the controller's dead_time_s and "
+        "response_time_s), not hold the last message's: a held message is up to 0.1 s old "
+        "while the drone weaves, and that error is as large as the flow bias (0.07 m/s rms "
+        "across the flight, 0.03 extrapolated; three_gates, artificial light)")
     rewind_sightings: bool = param(
         False, "fuse a sighting at its capture instant: go back to the filter's state then, "
         "update, and dead-reckon again on the telemetry since (exact; it learns a wandering "
@@ -223,6 +229,11 @@ class PoseEstimator:
     """The EKF (see the module docstring). Times are the sim or ROS clock, in seconds."""
 
     config: EstimatorConfig = field(default_factory=EstimatorConfig)
+    #: the Tello's rc response (extrapolate_telemetry): a new command does nothing for
+    #: dead_time_s, then the velocity follows it with a first-order lag of response_time_s.
+    #: racing_line passes its own, so the filter and the controller's lead share one model.
+    dead_time_s: float = 0.3
+    response_time_s: float = 0.2
 
     def __post_init__(self) -> None:
         self.config.validate()
@@ -301,7 +312,7 @@ class PoseEstimator:
         fresh = tel is not None and (now_s is None or now_s - tel.stamp_s
                                      <= self.config.telemetry_timeout_s)
         if fresh:
-            vb = tel.velocity_body_mps[:2] - self.x[BF:BL + 1]
+            vb = self._tello_velocity_body(now_s) - self.x[BF:BL + 1]
             vz = float(tel.velocity_body_mps[2])
         else:
             cmd = self._command_at(now_s if now_s is not None else (self.t or 0.0))
@@ -319,7 +330,8 @@ class PoseEstimator:
         fresh = tel is not None and now_s - tel.stamp_s <= c.telemetry_timeout_s
         yaw = self.x[YAW]
         if fresh:
-            vb = tel.velocity_body_mps[:2] - self.x[BF:BL + 1]
+            # the velocity over this step: at its middle
+            vb = self._tello_velocity_body(0.5 * (self.t + now_s)) - self.x[BF:BL + 1]
             vz = float(tel.velocity_body_mps[2])
             yaw_rate = self._yaw_rate - self.x[BG]
             v_noise = c.velocity_noise_mps
@@ -359,6 +371,31 @@ class PoseEstimator:
         while self._history and self._history[0][0] < now_s - c.history_s:
             self._history.popleft()
         self._note("predict", None)
+
+    def _tello_velocity_body(self, t: float | None) -> np.ndarray:
+        """Return the Tello's own velocity estimate (forward, left) at t, from its telemetry.
+
+        Off (extrapolate_telemetry false): the last message's, held. On: that message's,
+        carried on to t through the rc response to the commands sent (rc gain x command,
+        dead_time_s late, first-order lag response_time_s): what the Tello's controller does
+        with its estimate between two messages, since it holds the estimate at the command.
+        """
+        tel = self._telemetry
+        v = tel.velocity_body_mps[:2].astype(float)
+        if not self.config.extrapolate_telemetry or t is None or t <= tel.stamp_s:
+            return v
+        gain = max(self.rc_gain, 0.3)
+        commands = self.commands_since(tel.stamp_s - self.dead_time_s)
+        step = 0.02
+        now, j = tel.stamp_s, 0
+        while now < t - 1e-9:
+            dt = min(step, t - now)
+            while j + 1 < len(commands) and commands[j + 1][0] <= now - self.dead_time_s:
+                j += 1
+            target = gain * commands[j][1][:2]
+            v += (target - v) * (1.0 - math.exp(-dt / self.response_time_s))
+            now += dt
+        return v
 
     # ----------------------------------------------------------------------- rewinding
     def _note(self, kind: str, payload) -> None:

@@ -207,7 +207,8 @@ class RacingLineStrategy(PhasedStrategy):
         super().__init__(config.lost, gates_total)
         self.config = config
         self.course: Course | None = None
-        self.estimate = PoseEstimator(config.estimator)
+        self.estimate = PoseEstimator(config.estimator, dead_time_s=config.dead_time_s,
+                                      response_time_s=config.response_time_s)
         self.path: Path | None = None
         self.path_version = 0
         self._index = 0
