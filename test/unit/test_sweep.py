@@ -281,3 +281,18 @@ def test_the_parameter_files_are_read_once_and_a_resume_with_other_files_is_refu
     controller.write_text(flown)  # the files the rows were flown with: resumed, nothing to run
     again = run_sweep(m, out, executor=edit_then_fly, progress=False)
     assert again.ran == 0 and again.params_sha == run.params_sha
+
+
+def test_a_race_row_says_where_each_gate_was_crossed(tmp_path) -> None:
+    # racing_line in the kind world passes gate 0 about 6 s after the start
+    assert sweep_main(
+        ["sweep", "--strategy", "racing_line", "--track", "three_gates", "--lighting",
+         "daylight", "--realism", "ideal", "--seeds", "1", "--timeout", "8", "--jobs", "1",
+         "--quiet", "--out", str(tmp_path)]
+    ) == 0
+    (row,) = load_results(tmp_path / "races.jsonl").values()
+    passed = [c for c in row["crossings"] if c["event"] == "passed"]
+    assert row["gates_passed"] >= 1 and len(passed) == row["gates_passed"]
+    assert [c["gate"] for c in passed] == list(range(row["gates_passed"]))
+    right, up = passed[0]["offset_m"]
+    assert abs(right) < 0.11 and abs(up) < 0.11      # inside the opening, clear of the bars

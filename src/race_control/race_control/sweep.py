@@ -171,6 +171,12 @@ def run_race(spec: RaceSpec) -> dict[str, Any]:
         realism_drawn=result.realism_drawn,
         estimate_error_m=(None if result.estimate_error_m is None
                           else round(result.estimate_error_m, 4)),
+        # where each gate was crossed (its plane) or hit (the contact), right / up of its
+        # centre: how far from a bar a race flew, which tells two arms apart on far fewer
+        # races than the gates they pass
+        crossings=[{"gate": e["gate"], "event": "passed" if e["type"] == "gate_passed"
+                    else "collision", "offset_m": e["offset_m"]}
+                   for e in result.events if e["type"] in ("gate_passed", "collision")],
     )
     return row
 
