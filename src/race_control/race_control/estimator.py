@@ -376,26 +376,15 @@ class PoseEstimator:
         """Return the Tello's own velocity estimate (forward, left) at t, from its telemetry.
 
         Off (extrapolate_telemetry false): the last message's, held. On: that message's,
-        carried on to t through the rc response to the commands sent (rc gain x command,
-        dead_time_s late, first-order lag response_time_s): what the Tello's controller does
-        with its estimate between two messages, since it holds the estimate at the command.
+        carried on to t through the rc response to the commands sent (`carry_velocity_on`).
         """
         tel = self._telemetry
         v = tel.velocity_body_mps[:2].astype(float)
         if not self.config.extrapolate_telemetry or t is None or t <= tel.stamp_s:
             return v
-        gain = max(self.rc_gain, 0.3)
-        commands = self.commands_since(tel.stamp_s - self.dead_time_s)
-        step = 0.02
-        now, j = tel.stamp_s, 0
-        while now < t - 1e-9:
-            dt = min(step, t - now)
-            while j + 1 < len(commands) and commands[j + 1][0] <= now - self.dead_time_s:
-                j += 1
-            target = gain * commands[j][1][:2]
-            v += (target - v) * (1.0 - math.exp(-dt / self.response_time_s))
-            now += dt
-        return v
+        return carry_velocity_on(v, tel.stamp_s, t,
+                                 self.commands_since(tel.stamp_s - self.dead_time_s),
+                                 max(self.rc_gain, 0.3), self.dead_time_s, self.response_time_s)
 
     # ----------------------------------------------------------------------- rewinding
     def _note(self, kind: str, payload) -> None:
@@ -773,6 +762,28 @@ class PoseEstimator:
         self.reset(t, [xy[0], xy[1], gate.position_m[2] - p[2]], yaw)
         dist = float(np.linalg.norm(p))
         self.P[:3, :3] *= (1.0 + dist) ** 2
+
+
+def carry_velocity_on(velocity_mps: np.ndarray, stamp_s: float, t: float,
+                      commands: Sequence[tuple[float, np.ndarray]], rc_gain: float,
+                      dead_time_s: float, response_time_s: float) -> np.ndarray:
+    """Return the Tello's velocity estimate (forward, left) at t, from a message at stamp_s.
+
+    What the Tello's controller does with its estimate between two state messages, since it
+    holds the estimate at the command: a command acts dead_time_s after it was sent, and the
+    velocity follows rc_gain x command with a first-order lag of response_time_s. `commands`:
+    (sent at, [forward, left, up, yaw rate]), oldest first, the first one in force at
+    stamp_s - dead_time_s (PoseEstimator.commands_since).
+    """
+    v = np.asarray(velocity_mps, float)[:2].copy()
+    now, j = stamp_s, 0
+    while now < t - 1e-9:
+        dt = min(0.02, t - now)
+        while j + 1 < len(commands) and commands[j + 1][0] <= now - dead_time_s:
+            j += 1
+        v += (rc_gain * commands[j][1][:2] - v) * (1.0 - math.exp(-dt / response_time_s))
+        now += dt
+    return v
 
 
 def make_telemetry(stamp_s: float, velocity_flu_mps: Sequence[float], velocity_frame: str,
