@@ -324,9 +324,10 @@
     racing_line.yaw_at_telemetry: true
     # between state messages (10 Hz, in whole dm/s), carry the Tello's velocity on through its
     # response to the commands sent (the controller's dead_time_s and response_time_s), not
-    # hold the last message's: a held message is up to 0.1 s old while the drone weaves, and
-    # that error is as large as the flow bias (0.07 m/s rms across the flight, 0.03
-    # extrapolated; three_gates, artificial light)
+    # hold the last message's: a held message is up to 0.1 s old while the drone weaves,
+    # 0.04-0.07 m/s rms off beyond the flow bias, 0.02-0.04 carried on
+    # (bench_velocity_input.py). Measured under real, 180 races: daylight +1.5, artificial -3.6
+    # points of gates, inside the noise; so not the default
     racing_line.extrapolate_telemetry: false
     # fuse a sighting at its capture instant: go back to the filter's state then, update, and
     # dead-reckon again on the telemetry since (exact; it learns a wandering flow bias the
