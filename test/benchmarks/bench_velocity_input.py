@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 import sys
 
@@ -68,7 +67,7 @@ def fly(job: tuple[str, str, str, int]) -> dict:
         if b[0] <= a[0]:
             continue
         yaw = float(at(heading, now)[1])
-        to_body = np.array([[math.cos(yaw), math.sin(yaw)], [-math.sin(yaw), math.cos(yaw)]])
+        to_body = estimator.rot2(yaw).T
         v_true = to_body @ ((b[1:3] - a[1:3]) / (b[0] - a[0]))
         b_true = to_body @ at(bias, now)[1:3]
         rows.append((b_true, held - b_true - v_true, carried - b_true - v_true,

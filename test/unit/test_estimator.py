@@ -208,6 +208,8 @@ def test_a_bad_config_names_the_field():
         PoseEstimator(EstimatorConfig(gate_chi2=0.0))
     with pytest.raises(ValueError, match="latency"):
         PoseEstimator(EstimatorConfig(latency_s=2.0))
+    with pytest.raises(ValueError, match="response_time_s"):
+        PoseEstimator(response_time_s=0.0)       # the rc response's lag divides
 
 
 def test_learns_the_gyro_bias_and_keeps_the_heading_through_a_blind_stretch():

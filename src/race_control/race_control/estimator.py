@@ -238,6 +238,10 @@ class PoseEstimator:
 
     def __post_init__(self) -> None:
         self.config.validate()
+        if not (math.isfinite(self.dead_time_s) and self.dead_time_s >= 0.0
+                and math.isfinite(self.response_time_s) and self.response_time_s > 0.0):
+            raise ValueError(f"dead_time_s >= 0 and response_time_s > 0 must hold, got "
+                             f"{self.dead_time_s!r}, {self.response_time_s!r}")
         self.x = np.zeros(N_STATE)
         self.P = np.eye(N_STATE)
         self.t: float | None = None
