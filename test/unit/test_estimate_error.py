@@ -12,6 +12,7 @@ import math
 import pytest
 
 from race_control.estimate_error import (
+    crossing_split,
     error_summary,
     median_error_m,
     position_errors_m,
@@ -82,3 +83,28 @@ def test_the_offline_loop_and_the_report_give_the_same_median():
     assert report["estimate"]["samples"] == 200
     assert round(offline.estimate_error_m, 3) == report["estimate"]["error_m"]["median"]
     assert offline.estimate_error_m > 0.01  # not a trivially zero case
+
+
+def test_a_crossing_is_split_into_the_estimates_offset_and_its_error():
+    """At the referee's instant, in the gate's right/up axes: true = estimated + error."""
+    # a gate at (2, 0.1, 1) facing +x (yaw 0): its right is -y
+    gates = [((2.0, 0.1, 1.0), 0.0), ((4.0, 0.0, 1.0), math.pi / 2)]
+    times = [i / 30 for i in range(91)]
+    truth = sampled(times)                               # y = 0.1 t, z = 1
+    estimate = sampled(times, offset=(0.0, 0.03, 0.01))  # 3 cm left of the truth, 1 cm up
+    t = 2.5                                              # 0.8 t = 2.0: the gate's plane
+    events = [{"t": t, "type": "gate_passed", "gate": 0, "offset_m": [0.0, 0.0]},
+              {"t": 0.5, "type": "takeoff"},
+              {"t": 2.0, "type": "collision", "gate": 1},
+              {"t": 9.0, "type": "collision", "gate": 0}]   # after the last sample: no truth
+    split = crossing_split(events, estimate, truth, gates)
+    assert [(s["gate"], s["event"]) for s in split] == [(0, "passed"), (1, "collision")]
+    first = split[0]
+    true_right = -(0.1 * t - 0.1)                        # 0.15 m left of the centre
+    assert first["true_m"] == pytest.approx([true_right, 0.0], abs=1e-4)
+    assert first["estimated_m"] == pytest.approx([true_right - 0.03, 0.01], abs=1e-4)
+    assert first["error_m"] == pytest.approx([0.03, -0.01], abs=1e-4)
+    # the second gate faces +y: its right is +x
+    assert split[1]["true_m"][0] == pytest.approx(0.8 * 2.0 - 4.0, abs=1e-4)
+    assert split[1]["error_m"] == pytest.approx([0.0, -0.01], abs=1e-4)
+    assert crossing_split(events, [], truth, gates) == []  # no estimate: nothing to split

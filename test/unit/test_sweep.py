@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
 from race_control.sweep import (
+    format_table,
     load_results,
     Matrix,
     median_interval,
@@ -118,6 +120,28 @@ def test_summary_counts_gates_collisions_crashes_and_laps() -> None:
     assert g["gates_passed_pct"] == pytest.approx(100 * 17 / 18, abs=0.1)
     assert g["collisions_per_race"] == pytest.approx(2 / 6, abs=1e-3)
     assert g["lap_median_s"] == 23.0
+    assert g["crossing_split_cm"] is None      # no race kept an estimate
+
+
+def test_summary_splits_the_crossings_into_tracking_and_estimate() -> None:
+    specs = Matrix(strategies=("racing_line",), tracks=("t",), seeds=(1, 2)).races()
+    rows = [_row(sp, passed=3, lap=10.0, result="finished") for sp in specs]
+    # race 1: 3 cm right, the estimate said 1 cm right (2 cm of estimate error); race 2:
+    # 4 cm left, the estimate 4 cm left (all tracking); a paper strategy's row: no estimate
+    rows[0]["crossings"] = [{"gate": 0, "event": "passed", "offset_m": [0.03, 0.0],
+                             "estimated_offset_m": [0.01, 0.0]}]
+    rows[1]["crossings"] = [{"gate": 0, "event": "collision", "offset_m": [-0.04, 0.0],
+                             "estimated_offset_m": [-0.04, 0.0]},
+                            {"gate": 1, "event": "passed", "offset_m": [0.5, 0.0],
+                             "estimated_offset_m": None}]
+    (g,) = summarise(rows, by=("strategy",))
+    split = g["crossing_split_cm"]
+    assert split["crossings"] == 2
+    assert split["true"] == pytest.approx(100 * math.sqrt((0.03 ** 2 + 0.04 ** 2) / 2), abs=0.01)
+    assert split["tracking"] == pytest.approx(100 * math.sqrt((0.01 ** 2 + 0.04 ** 2) / 2),
+                                              abs=0.01)
+    assert split["estimate"] == pytest.approx(100 * math.sqrt(0.02 ** 2 / 2), abs=0.01)
+    assert "3.5/2.9/1.4" in format_table([g], ("strategy",))
 
 
 def test_objective_puts_any_missed_gate_before_any_lap_time() -> None:
@@ -296,3 +320,8 @@ def test_a_race_row_says_where_each_gate_was_crossed(tmp_path) -> None:
     assert [c["gate"] for c in passed] == list(range(row["gates_passed"]))
     right, up = passed[0]["offset_m"]
     assert abs(right) < 0.11 and abs(up) < 0.11      # inside the opening, clear of the bars
+    # and where the estimate put it then: near the truth (the kind world's estimate is good to
+    # a few cm), so the row splits the offset into the tracking's part and the estimate's
+    seen_right, seen_up = passed[0]["estimated_offset_m"]
+    assert abs(seen_right - right) < 0.06 and abs(seen_up - up) < 0.06
+    assert (seen_right, seen_up) != (right, up)      # the estimate's own, not the truth again

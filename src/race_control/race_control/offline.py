@@ -22,7 +22,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .cli import _kv
-from .estimate_error import median_error_m
+from .estimate_error import crossing_split, median_error_m
 from .estimator import rot2
 
 #: sim seconds the referee gets to see the last pass once the strategy is done (as race.py)
@@ -76,6 +76,8 @@ class OfflineResult:
     estimate: list[tuple[float, float, float, float]] = field(default_factory=list)
     #: (t, accepted, gate index) of every sighting the estimate judged (racing_line)
     sightings: list[tuple[float, bool, int]] = field(default_factory=list)
+    #: each gate's (centre, yaw_rad) in `world`, in the track's order
+    gate_poses: list[tuple[tuple[float, float, float], float]] = field(default_factory=list)
     #: (t, true bx, by, estimated bx, by): the Tello's flow bias in `world`, m/s (racing_line)
     flow_bias: list[tuple[float, float, float, float, float]] = field(default_factory=list)
     #: (t, true yaw, estimated yaw), rad in `world` (racing_line): the heading a far sighting
@@ -92,6 +94,27 @@ class OfflineResult:
         The definition report.json's `estimate.error_m.median` uses (estimate_error.py).
         """
         return median_error_m(self.estimate, self.trajectory)
+
+    def crossings(self) -> list[dict]:
+        """Return where each gate was crossed (its plane) or hit (the contact), in order.
+
+        Each: gate, event (passed | collision), offset_m (right, up of its centre, the
+        referee's) and estimated_offset_m: where the strategy's estimate put the drone then
+        (racing_line; None without an estimate). Their difference is the estimate's error at
+        the bar; the estimated offset is what the controller knew and did not correct.
+        """
+        split = {(c["t"], c["gate"]): c for c in crossing_split(
+            self.events, self.estimate, self.trajectory, self.gate_poses)}
+        out = []
+        for e in self.events:
+            if e["type"] not in ("gate_passed", "collision"):
+                continue
+            seen = split.get((float(e["t"]), int(e["gate"])))
+            out.append({"gate": e["gate"],
+                        "event": "passed" if e["type"] == "gate_passed" else "collision",
+                        "offset_m": e["offset_m"],
+                        "estimated_offset_m": None if seen is None else seen["estimated_m"]})
+        return out
 
     @property
     def gates_passed(self) -> int:
@@ -251,7 +274,9 @@ def fly_offline(
     s.search_directions = tuple(search_directions(track))
     s.set_course(Course.from_track(track))
     order = GateOrder(ids) if ids else None
-    out = OfflineResult(gates_total=len(track.gates), realism_drawn=out_drawn)
+    out = OfflineResult(gates_total=len(track.gates), realism_drawn=out_drawn,
+                        gate_poses=[(tuple(float(v) for v in g.position), float(g.yaw_rad))
+                                    for g in track.gates])
     # telemetry as the sim node publishes it (its rate, the driver's unit and frame parameters)
     telemetry_rate = world.realism.telemetry_rate_hz
     telemetry_period = 1.0 / telemetry_rate if telemetry_rate > 0 else math.inf

@@ -173,10 +173,9 @@ def run_race(spec: RaceSpec) -> dict[str, Any]:
                           else round(result.estimate_error_m, 4)),
         # where each gate was crossed (its plane) or hit (the contact), right / up of its
         # centre: how far from a bar a race flew, which tells two arms apart on far fewer
-        # races than the gates they pass
-        crossings=[{"gate": e["gate"], "event": "passed" if e["type"] == "gate_passed"
-                    else "collision", "offset_m": e["offset_m"]}
-                   for e in result.events if e["type"] in ("gate_passed", "collision")],
+        # races than the gates they pass; and where the estimate put the drone then (the
+        # difference is the estimate's error there, the rest the tracking's)
+        crossings=result.crossings(),
     )
     return row
 
@@ -411,7 +410,8 @@ def summarise(
     """Summarise the rows, one line per group.
 
     Races, gates passed (with a Wilson 95 % interval over gates), finished races, collisions
-    per race, crashes, and the median lap with its 95 % interval.
+    per race, crashes, the median lap with its 95 % interval, and the crossings' split
+    (crossing_split_cm).
     """
     groups: dict[tuple, list[Mapping[str, Any]]] = {}
     for row in rows:
@@ -437,9 +437,32 @@ def summarise(
                 "crashes": sum(1 for r in g if r.get("result") == "crashed"),
                 "lap_median_s": round(_median(laps), 2) if laps else None,
                 "lap_ci_s": [round(v, 2) for v in lap_ci] if lap_ci else None,
+                "crossing_split_cm": crossing_split_cm(g),
             }
         )
     return table
+
+
+def crossing_split_cm(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any] | None:
+    """Return the rms across the gates (right) of where the rows' races crossed, in cm.
+
+    `true`: where the drone crossed (or hit); `tracking`: where its estimate put it, what the
+    controller knew and did not correct; `estimate`: the difference, the estimate's error.
+    Over the crossings that have an estimate (racing_line); None for none. The two parts are
+    nearly independent, so true^2 ~ tracking^2 + estimate^2 says which one to work on.
+    """
+    pairs = [(c["offset_m"][0], c["estimated_offset_m"][0])
+             for r in rows for c in r.get("crossings") or ()
+             if c.get("estimated_offset_m") is not None]
+    if not pairs:
+        return None
+
+    def rms_cm(values: list[float]) -> float:
+        return round(100.0 * math.sqrt(sum(v * v for v in values) / len(values)), 2)
+
+    return {"crossings": len(pairs), "true": rms_cm([t for t, _ in pairs]),
+            "tracking": rms_cm([e for _, e in pairs]),
+            "estimate": rms_cm([t - e for t, e in pairs])}
 
 
 def _median(xs: Sequence[float]) -> float:
@@ -460,6 +483,7 @@ def format_table(table: Sequence[Mapping[str, Any]], by: Sequence[str]) -> str:
         "crashes",
         "lap med s",
         "95% CI",
+        "cross cm true/track/est",
     ]
     lines = [head]
     for t in table:
@@ -476,6 +500,8 @@ def format_table(table: Sequence[Mapping[str, Any]], by: Sequence[str]) -> str:
                 str(t["crashes"]),
                 "-" if t["lap_median_s"] is None else f"{t['lap_median_s']}",
                 "-" if not lap_ci else f"{lap_ci[0]}-{lap_ci[1]}",
+                "-" if not t.get("crossing_split_cm") else "/".join(
+                    f"{t['crossing_split_cm'][k]:.1f}" for k in ("true", "tracking", "estimate")),
             ]
         )
     widths = [max(len(r[i]) for r in lines) for i in range(len(head))]
