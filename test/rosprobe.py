@@ -7,6 +7,7 @@ through a RosProbe in the test process, on the same isolated domain.
 from __future__ import annotations
 
 from collections import defaultdict
+import os
 import threading
 import time
 from typing import Any, Callable
@@ -18,11 +19,35 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 
 
+def _init_with_camera_profile(context: Context, domain_id: int, name: str) -> Node:
+    """Start the probe's participant with the camera publishers' Fast DDS profile.
+
+    Tests publish 2 MB frames from the probe as the driver and the sim do, and a writer without
+    their large shared-memory segment (tello_common.dds) loses most of them: 2-15 % of the
+    probe's best-effort frames reached the detector, so a test waiting 50 sends for one frame
+    failed now and then under load. Fast DDS reads the profile once per process, at its first
+    participant; the variable is put back at once so that the nodes a test starts keep their
+    own environment.
+    """
+    from tello_common.dds import apply_large_image_profile, PROFILE_VARS
+
+    saved = {v: os.environ.get(v) for v in PROFILE_VARS}
+    apply_large_image_profile()
+    try:
+        rclpy.init(context=context, domain_id=domain_id)
+        return Node(name, context=context)
+    finally:
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+
+
 class RosProbe:
     def __init__(self, domain_id: int, name: str = "test_probe") -> None:
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node(name, context=self.context)
+        self.node = _init_with_camera_profile(self.context, domain_id, name)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.messages: dict[str, list[tuple[float, Any]]] = defaultdict(list)

@@ -100,8 +100,9 @@ def test_distortion_of_length_3_is_rejected_and_poses_keep_coming(detector, prob
     warned_at, sent_before = time.monotonic(), stamp
     assert detector.alive(), "a camera_info with 3 distortion coefficients killed the detector"
     n0 = probe.count(f"{NS}/gate_pose")
-    assert _send_until(probe, send, lambda: probe.count(f"{NS}/gate_pose") >= n0 + 5), \
-        "no gate_pose after the bad camera_info"
+    # at least 5 more camera_infos, so that the throttle below has something to hold back
+    assert _send_until(probe, send, lambda: probe.count(f"{NS}/gate_pose") >= n0 + 5
+                       and stamp - sent_before >= 5), "no gate_pose after the bad camera_info"
     poses = [m for _, m in probe.snapshot(f"{NS}/gate_pose")[n0:]]
     errors = [_error_m(m, p_true) for m in poses]
     assert max(errors) < MAX_ERROR_M, f"gate centre error up to {max(errors) * 1e3:.1f} mm"
