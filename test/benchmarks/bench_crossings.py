@@ -35,37 +35,35 @@ def fly(job: tuple[str, str, str, int, dict]) -> dict:
     import cv2
 
     cv2.setNumThreads(1)  # one race per core
-    from race_control.estimate_error import crossing_split, truth_at
+    from race_control.estimate_error import across_gate_m, crossing_split, truth_at
     from race_control.offline import fly_offline
 
     r = fly_offline(track, strategy, overrides, lighting=lighting, seed=seed, realism="real")
     crossings = []
     for c in crossing_split(r.events, r.estimate, r.trajectory, r.gate_poses):
-        (cx, cy, _), yaw = r.gate_poses[c["gate"]]
-        right = (math.sin(yaw), -math.cos(yaw))
+        if c["error_m"] is None:    # the estimate or the truth does not tell there
+            continue
+        yaw = r.gate_poses[c["gate"]][1]
         earlier = []
         for back in BEFORE_S:       # the estimate's error across the gate, back then
             p, q = truth_at(r.trajectory, c["t"] - back), truth_at(r.estimate, c["t"] - back)
             earlier.append(None if p is None or q is None else round(
-                (p[0] - q[0]) * right[0] + (p[1] - q[1]) * right[1], 4))
+                across_gate_m(p[0] - q[0], p[1] - q[1], yaw), 4))
         bias = min(r.flow_bias, key=lambda b: abs(b[0] - c["t"]), default=None)
         seen = [t for t, ok, k in r.sightings if ok and k == c["gate"] and t <= c["t"]]
         crossings.append({**c, "error_before_m": earlier,
                           "bias_error_mps": None if bias is None else round(
-                              (bias[3] - bias[1]) * right[0] + (bias[4] - bias[2]) * right[1], 4),
+                              across_gate_m(bias[3] - bias[1], bias[4] - bias[2], yaw), 4),
                           "blind_s": round(c["t"] - seen[-1], 3) if seen else None})
     return {"strategy": strategy, "track": track, "lighting": lighting, "seed": seed,
             "gates_passed": r.gates_passed, "gates_total": r.gates_total,
             "crossings": crossings}
 
 
-def rms_cm(values: list[float]) -> float | None:
-    values = [v for v in values if v is not None]
-    return round(100 * math.sqrt(sum(v * v for v in values) / len(values)), 2) if values else None
-
-
 def summary(races: list[dict], lighting: str) -> dict:
     """Return the split over one lighting's crossings."""
+    from race_control.sweep import rms_cm
+
     cs = [c for r in races if r["lighting"] == lighting for c in r["crossings"]]
     races_l = [r for r in races if r["lighting"] == lighting]
     blind = [c["blind_s"] for c in cs if c["blind_s"] is not None]

@@ -98,7 +98,8 @@ def test_a_crossing_is_split_into_the_estimates_offset_and_its_error():
               {"t": 2.0, "type": "collision", "gate": 1},
               {"t": 9.0, "type": "collision", "gate": 0}]   # after the last sample: no truth
     split = crossing_split(events, estimate, truth, gates)
-    assert [(s["gate"], s["event"]) for s in split] == [(0, "passed"), (1, "collision")]
+    assert [(s["gate"], s["event"]) for s in split] == \
+        [(0, "passed"), (1, "collision"), (0, "collision")]
     first = split[0]
     true_right = -(0.1 * t - 0.1)                        # 0.15 m left of the centre
     assert first["true_m"] == pytest.approx([true_right, 0.0], abs=1e-4)
@@ -107,4 +108,10 @@ def test_a_crossing_is_split_into_the_estimates_offset_and_its_error():
     # the second gate faces +y: its right is +x
     assert split[1]["true_m"][0] == pytest.approx(0.8 * 2.0 - 4.0, abs=1e-4)
     assert split[1]["error_m"] == pytest.approx([0.0, -0.01], abs=1e-4)
-    assert crossing_split(events, [], truth, gates) == []  # no estimate: nothing to split
+    # one entry per crossing, told or not: the last is after the truth and the estimate
+    assert (split[2]["true_m"], split[2]["estimated_m"], split[2]["error_m"]) == (None,) * 3
+    blind = crossing_split(events, [], truth, gates)   # no estimate: where it was, no more
+    assert [s["true_m"] for s in blind] == [s["true_m"] for s in split]
+    assert all(s["estimated_m"] is None and s["error_m"] is None for s in blind)
+    unknown = crossing_split([{"t": t, "type": "gate_passed", "gate": 7}], estimate, truth, gates)
+    assert unknown[0]["gate"] == 7 and unknown[0]["true_m"] is None

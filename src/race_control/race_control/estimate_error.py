@@ -98,20 +98,30 @@ def error_summary(estimate: Sequence[Sample], truth: Sequence[Sample]) -> dict[s
     }
 
 
+def across_gate_m(dx: float, dy: float, yaw: float) -> float:
+    """Return a horizontal vector's component along a gate's right axis (yaw in rad).
+
+    tello_common.track's definition (right = (sin yaw, -cos yaw, 0)), restated here because
+    this module is pure Python and no NumPy.
+    """
+    return dx * math.sin(yaw) - dy * math.cos(yaw)
+
+
 def crossing_split(events: Sequence[dict[str, Any]], estimate: Sequence[Sample],
                    truth: Sequence[Sample], gates: Sequence[tuple[Sequence[float], float]],
                    max_gap_s: float = MAX_TRUTH_GAP_S) -> list[dict[str, Any]]:
     """Split where each gate was crossed into what the controller saw and what it did not.
 
     events: the referee's (`gate_passed` and `collision`, each with `t` and `gate`); gates:
-    each gate's (centre, yaw_rad) in `world`. For each such event, at its instant and in the
-    gate's (right, up) axes (tello_common.track: right = (sin yaw, -cos yaw, 0)):
+    each gate's (centre, yaw_rad) in `world`. One entry per such event, in order, at its
+    instant and in the gate's (right, up) axes (across_gate_m):
     - `true_m`: where the drone was, off the gate's centre (what the referee measures);
     - `estimated_m`: where the estimate put it: the controller's own offset from the centre,
       the tracking part;
     - `error_m`: true minus estimated, the estimate's part.
-    An event where the estimate or the truth does not tell (no sample within max_gap_s) is
-    left out; the estimate is interpolated like the truth (truth_at).
+    A field is None where the truth or the estimate does not tell (no sample within
+    max_gap_s; the estimate is interpolated like the truth, truth_at), or the event names no
+    gate of `gates`.
     """
     est = sorted(estimate, key=lambda s: s[0])
     tru = sorted(truth, key=lambda s: s[0])
@@ -121,18 +131,20 @@ def crossing_split(events: Sequence[dict[str, Any]], estimate: Sequence[Sample],
         if e.get("type") not in ("gate_passed", "collision"):
             continue
         t, k = float(e["t"]), int(e["gate"])
-        p, q = _truth_at(tru, tru_t, t, max_gap_s), _truth_at(est, est_t, t, max_gap_s)
-        if p is None or q is None or not 0 <= k < len(gates):
-            continue
-        (cx, cy, cz), yaw = gates[k]
-        right = (math.sin(yaw), -math.cos(yaw))
+        gate = gates[k] if 0 <= k < len(gates) else None
 
-        def offset(point: tuple[float, float, float]) -> tuple[float, float]:
-            return ((point[0] - cx) * right[0] + (point[1] - cy) * right[1], point[2] - cz)
+        def offset(point: tuple[float, float, float] | None) -> tuple[float, float] | None:
+            if point is None or gate is None:
+                return None
+            (cx, cy, cz), yaw = gate
+            return across_gate_m(point[0] - cx, point[1] - cy, yaw), point[2] - cz
 
-        true, seen = offset(p), offset(q)
+        true = offset(_truth_at(tru, tru_t, t, max_gap_s))
+        seen = offset(_truth_at(est, est_t, t, max_gap_s))
         out.append({"gate": k, "event": "passed" if e["type"] == "gate_passed" else "collision",
-                    "t": t, "true_m": [round(v, 4) for v in true],
-                    "estimated_m": [round(v, 4) for v in seen],
-                    "error_m": [round(a - b, 4) for a, b in zip(true, seen)]})
+                    "t": t,
+                    "true_m": None if true is None else [round(v, 4) for v in true],
+                    "estimated_m": None if seen is None else [round(v, 4) for v in seen],
+                    "error_m": None if true is None or seen is None
+                    else [round(a - b, 4) for a, b in zip(true, seen)]})
     return out

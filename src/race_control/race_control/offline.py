@@ -103,18 +103,10 @@ class OfflineResult:
         (racing_line; None without an estimate). Their difference is the estimate's error at
         the bar; the estimated offset is what the controller knew and did not correct.
         """
-        split = {(c["t"], c["gate"]): c for c in crossing_split(
-            self.events, self.estimate, self.trajectory, self.gate_poses)}
-        out = []
-        for e in self.events:
-            if e["type"] not in ("gate_passed", "collision"):
-                continue
-            seen = split.get((float(e["t"]), int(e["gate"])))
-            out.append({"gate": e["gate"],
-                        "event": "passed" if e["type"] == "gate_passed" else "collision",
-                        "offset_m": e["offset_m"],
-                        "estimated_offset_m": None if seen is None else seen["estimated_m"]})
-        return out
+        crossed = [e for e in self.events if e["type"] in ("gate_passed", "collision")]
+        split = crossing_split(crossed, self.estimate, self.trajectory, self.gate_poses)
+        return [{"gate": e["gate"], "event": c["event"], "offset_m": e["offset_m"],
+                 "estimated_offset_m": c["estimated_m"]} for e, c in zip(crossed, split)]
 
     @property
     def gates_passed(self) -> int:

@@ -443,6 +443,14 @@ def summarise(
     return table
 
 
+def rms_cm(values: Iterable[float | None]) -> float | None:
+    """Return the root mean square of offsets in m, in cm (0.01); None values are left out."""
+    told = [v for v in values if v is not None]
+    if not told:
+        return None
+    return round(100.0 * math.sqrt(sum(v * v for v in told) / len(told)), 2)
+
+
 def crossing_split_cm(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any] | None:
     """Return the rms across the gates (right) of where the rows' races crossed, in cm.
 
@@ -456,10 +464,6 @@ def crossing_split_cm(rows: Iterable[Mapping[str, Any]]) -> dict[str, Any] | Non
              if c.get("estimated_offset_m") is not None]
     if not pairs:
         return None
-
-    def rms_cm(values: list[float]) -> float:
-        return round(100.0 * math.sqrt(sum(v * v for v in values) / len(values)), 2)
-
     return {"crossings": len(pairs), "true": rms_cm([t for t, _ in pairs]),
             "tracking": rms_cm([e for _, e in pairs]),
             "estimate": rms_cm([t - e for t, e in pairs])}
