@@ -5,6 +5,7 @@ through a blind stretch.
 """
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -434,3 +435,28 @@ def test_between_state_messages_the_velocity_follows_the_commands_not_the_last_m
 
     assert worst_error_mps(True) < 0.08       # the rounding: half a dm/s per axis
     assert worst_error_mps(False) > 0.3       # a held message in the steepest 0.1 s
+
+
+def test_the_flow_bias_is_allowed_to_wander_more_the_faster_the_drone_flies():
+    """bias_sigma_per_mps: the bias's process noise follows the speed, as the sim draws it.
+
+    Over 2 s of telemetry at 1 m/s the bias's variance grows by (0.01 + 0.05 * 1)^2 (1 - d^2),
+    d = exp(-2 / 2); hovering, by 0.01^2 (1 - d^2). Off (0), both grow alike.
+    """
+    def grown(speed_mps: float, per_mps: float) -> float:
+        cfg = replace(EstimatorConfig(), bias_sigma_mps=0.01, bias_sigma_per_mps=per_mps,
+                      bias_correlation_s=2.0, initial_bias_sigma_mps=0.0)
+        est = PoseEstimator(cfg)
+        est.reset(0.0, [0.0, 0.0, 1.0], 0.0)
+        for k in range(1, 21):
+            t = 0.1 * k
+            est.on_telemetry(Telemetry(t, np.array([speed_mps, 0.0, 0.0]), 0.0, height_m=1.0))
+            est.predict(t)
+        return float(est.P[4, 4])   # the forward bias (BF)
+
+    d2 = math.exp(-2.0 * 2.0 / 2.0)
+    assert grown(1.0, 0.05) == pytest.approx(0.06 ** 2 * (1.0 - d2), rel=0.05)
+    assert grown(0.0, 0.05) == pytest.approx(0.01 ** 2 * (1.0 - d2), rel=0.05)
+    assert grown(1.0, 0.0) == pytest.approx(grown(0.0, 0.0), rel=1e-6)
+    with pytest.raises(ValueError, match="bias_sigma_per_mps"):
+        replace(EstimatorConfig(), bias_sigma_per_mps=-0.1).validate()

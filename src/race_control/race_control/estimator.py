@@ -118,8 +118,13 @@ class EstimatorConfig:
         "deg/s); 0: no such state", (0.0, 1.0))
     gyro_bias_correlation_s: float = param(
         10.0, "filter: correlation time of that bias (the sim draws 10 s)", (0.0, 600.0))
-    bias_sigma_mps: float = param(0.08, "filter: stationary std of the optical-flow bias",
-                                  (0.0, 1.0))
+    bias_sigma_mps: float = param(
+        0.08, "filter: stationary std of the optical-flow bias (at hover, with "
+        "bias_sigma_per_mps)", (0.0, 1.0))
+    bias_sigma_per_mps: float = param(
+        0.0, "filter: + this per m/s of horizontal speed (optical flow errs more the faster "
+        "the floor moves: the sim draws 0.01 + 0.05 per m/s, x1.25 in artificial light); 0: "
+        "the same std at any speed", (0.0, 1.0))
     bias_correlation_s: float = param(
         5.0, "filter: correlation time of that bias (the sim draws 2 s; longer learns it "
         "better)", (0.0, 600.0))
@@ -196,7 +201,8 @@ class EstimatorConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
-        for name in ("initial_bias_sigma_mps", "gyro_bias_sigma_radps", "latency_sigma_s",
+        for name in ("initial_bias_sigma_mps", "bias_sigma_per_mps", "gyro_bias_sigma_radps",
+                     "latency_sigma_s",
                      "gate_position_noise_per_m",
                      "gate_lateral_noise_per_m",
                      "gate_height_noise_per_m", "gate_yaw_noise_per_m", "rc_gain_delay_s"):
@@ -366,7 +372,9 @@ class PoseEstimator:
         q_noise[X, X] = q_noise[Y, Y] = (v_noise ** 2) * dt
         q_noise[Z, Z] = (v_noise ** 2) * dt
         q_noise[YAW, YAW] = (c.yaw_rate_noise_radps ** 2) * dt
-        q_noise[BF, BF] = q_noise[BL, BL] = c.bias_sigma_mps ** 2 * (1.0 - decay * decay)
+        # the bias's std at this speed: the sim's and a Tello's flow err more the faster it flies
+        bias_sigma = c.bias_sigma_mps + c.bias_sigma_per_mps * float(np.linalg.norm(vb))
+        q_noise[BF, BF] = q_noise[BL, BL] = bias_sigma ** 2 * (1.0 - decay * decay)
         q_noise[BG, BG] = c.gyro_bias_sigma_radps ** 2 * (1.0 - gyro_decay * gyro_decay)
         self.P = f_jac @ self.P @ f_jac.T + q_noise
         self.t = now_s
