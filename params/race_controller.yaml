@@ -271,8 +271,9 @@
     # filter: stationary std of the optical-flow bias (at hover, with bias_sigma_per_mps)
     racing_line.bias_sigma_mps: 0.08
     # filter: + this per m/s of horizontal speed (optical flow errs more the faster the floor
-    # moves: the sim draws 0.01 + 0.05 per m/s, x1.25 in artificial light); 0: the same std at
-    # any speed
+    # moves: the sim draws 0.01 + 0.05 per m/s, x1.3 for its floor, x1.25 more in artificial
+    # light; measured under real, 180 races: -7 points of gates in artificial light; so not the
+    # default); 0: the same std at any speed
     racing_line.bias_sigma_per_mps: 0.0
     # filter: correlation time of that bias (the sim draws 2 s; longer learns it better)
     racing_line.bias_correlation_s: 5.0

@@ -123,8 +123,9 @@ class EstimatorConfig:
         "bias_sigma_per_mps)", (0.0, 1.0))
     bias_sigma_per_mps: float = param(
         0.0, "filter: + this per m/s of horizontal speed (optical flow errs more the faster "
-        "the floor moves: the sim draws 0.01 + 0.05 per m/s, x1.25 in artificial light); 0: "
-        "the same std at any speed", (0.0, 1.0))
+        "the floor moves: the sim draws 0.01 + 0.05 per m/s, x1.3 for its floor, x1.25 more in "
+        "artificial light; measured under real, 180 races: -7 points of gates in artificial "
+        "light; so not the default); 0: the same std at any speed", (0.0, 1.0))
     bias_correlation_s: float = param(
         5.0, "filter: correlation time of that bias (the sim draws 2 s; longer learns it "
         "better)", (0.0, 600.0))
