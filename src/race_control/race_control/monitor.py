@@ -39,11 +39,15 @@ DISCOVERY_CHECK_S = 0.25
 #: the Trigger services of the race, their clients made up front: a client made when it is
 #: needed first has to discover its service (~0.2 s), which a landing must not wait for
 TRIGGER_SERVICES = ("takeoff", "land", "start", "stop")
-#: best effort like the camera, but 30 frames deep (1-3 s): the recorder behind it (a JPEG and
-#: a bag write per frame) may stall on a loaded machine, and a frame the detector answered but
-#: the bag lost is one a replay cannot reproduce (up to ~60 MB of raw frames when it does)
-_IMAGE_QOS = QoSProfile(depth=30, reliability=ReliabilityPolicy.BEST_EFFORT,
-                        durability=DurabilityPolicy.VOLATILE)
+#: best effort like the camera (so it hears any writer, best effort or reliable), but 30
+#: messages deep (1-3 s): this node's one thread feeds the recorder (a JPEG and a bag write per
+#: frame) and may stall on a loaded machine, and sensor-data QoS keeps only 5. A frame the
+#: detector answered but the bag lost is one a replay cannot reproduce (up to ~60 MB of raw
+#: frames when it does); a camera_info or gates lost is a bag that disagrees with the report
+#: (seen on CI. Under 6 busy processes and a disk writer on 2 cores, 5 of 10 recorded races
+#: lost 1-9 camera_infos, several in a row, at 10 Hz, 5 deep; 30 deep, 0 of 12 lost any)
+DEEP_SENSOR_QOS = QoSProfile(depth=30, reliability=ReliabilityPolicy.BEST_EFFORT,
+                             durability=DurabilityPolicy.VOLATILE)
 
 
 def _latched(depth: int) -> QoSProfile:
@@ -122,12 +126,11 @@ class Monitor:
                               lambda m: self._append(self.detect_ms, m.data), 200)
         n.create_subscription(Float64, "control_latency_ms",
                               lambda m: self._append(self.latency_ms, m.data), 200)
-        n.create_subscription(PoseStamped, "gate_pose", self._on_gate_pose,
-                              qos_profile_sensor_data)
+        n.create_subscription(PoseStamped, "gate_pose", self._on_gate_pose, DEEP_SENSOR_QOS)
         n.create_subscription(CameraInfo, "camera_info", self._on_camera_info,
                               qos_profile_sensor_data)
         if video:
-            n.create_subscription(Image, "image_raw", self._on_image, _IMAGE_QOS)
+            n.create_subscription(Image, "image_raw", self._on_image, DEEP_SENSOR_QOS)
 
     def _spin(self) -> None:
         while not self._stop and self.context.ok():

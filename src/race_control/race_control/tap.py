@@ -18,12 +18,13 @@ import threading
 from typing import Any, Sequence
 
 from geometry_msgs.msg import PoseStamped
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from tello_common.stamps import nanoseconds_from_stamp
 
 from .graph import DETECTOR_RESET
+from .monitor import DEEP_SENSOR_QOS
 from .recorder import (
     BODY_FRAME,
     CAMERA_FRAME,
@@ -59,7 +60,7 @@ def header_stamp_ns(cdr: bytes) -> int:
 
 def _qos(kind: str) -> QoSProfile:
     if kind == "sensor":
-        return qos_profile_sensor_data
+        return DEEP_SENSOR_QOS
     durability = (DurabilityPolicy.TRANSIENT_LOCAL if kind == "latched"
                   else DurabilityPolicy.VOLATILE)
     return QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=durability)
