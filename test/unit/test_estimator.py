@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from race_control.estimator import (
+    BF,
     EstimatorConfig,
     GatePose,
     make_telemetry,
@@ -315,8 +316,6 @@ def _late_and_in_order(rewind: bool, latency_s: float = 0.25):
     Straight at 0.5 m/s with a (0.1, -0.1) m/s flow bias; telemetry at 10 Hz, a predict at
     30 Hz, 30 sightings of gate 0 (no noise) captured at 20 Hz from t = 1 s.
     """
-    from dataclasses import replace
-
     late = PoseEstimator(replace(EstimatorConfig(), latency_s=latency_s,
                                  rewind_sightings=rewind))
     in_order = PoseEstimator(replace(EstimatorConfig(), latency_s=0.0, latency_min_s=0.0))
@@ -365,8 +364,6 @@ def test_a_late_sighting_is_fused_as_if_it_had_come_at_its_capture():
 
 
 def test_a_rejected_late_sighting_leaves_the_filter_as_it_was():
-    from dataclasses import replace
-
     est = PoseEstimator(replace(EstimatorConfig(), rewind_sightings=True))
     errors, _ = fly(est, seconds=2.0)
     x, p_cov, t = est.x.copy(), est.P.copy(), est.t
@@ -452,7 +449,7 @@ def test_the_flow_bias_is_allowed_to_wander_more_the_faster_the_drone_flies():
             t = 0.1 * k
             est.on_telemetry(Telemetry(t, np.array([speed_mps, 0.0, 0.0]), 0.0, height_m=1.0))
             est.predict(t)
-        return float(est.P[4, 4])   # the forward bias (BF)
+        return float(est.P[BF, BF])
 
     d2 = math.exp(-2.0 * 2.0 / 2.0)
     assert grown(1.0, 0.05) == pytest.approx(0.06 ** 2 * (1.0 - d2), rel=0.05)
