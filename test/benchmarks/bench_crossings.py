@@ -2,11 +2,13 @@
 
     .venv/bin/python test/benchmarks/bench_crossings.py           # seeds 1-5, 3 tracks, 2 lights
     .venv/bin/python test/benchmarks/bench_crossings.py --set racing_line.sigma_k=1.5
+    .venv/bin/python test/benchmarks/bench_crossings.py --realism-set calibration_mismatch=0
 
 Flies each race in the lock-step loop (race_control.offline, one per core; the parameter
-files plus any `--set`) and, at every gate crossing or bar hit, splits where the drone was
-across the gate (estimate_error.crossing_split, right of the centre; rms over the crossings,
-per lighting, cm):
+files plus any `--set`; the realistic sim plus any `--realism-set`: what the spread would be
+with that part of reality removed) and, at every gate crossing or bar hit, splits where the
+drone was across the gate (estimate_error.crossing_split, right of the centre; rms over the
+crossings, per lighting, cm):
 - `true`: where it was (the referee's);
 - `tracking`: where the estimate put it, what the controller knew and did not correct;
 - `estimate`: the difference, the estimate's error; also that error 1.0, 0.5 and 0.25 s
@@ -29,16 +31,17 @@ from race_matrix import add_matrix_arguments, fly_all
 BEFORE_S = (1.0, 0.5, 0.25)
 
 
-def fly(job: tuple[str, str, str, int, dict]) -> dict:
+def fly(job: tuple[str, str, str, int, dict, dict]) -> dict:
     """Fly one race; return every crossing's split and what led up to it."""
-    strategy, track, lighting, seed, overrides = job
+    strategy, track, lighting, seed, overrides, realism_set = job
     import cv2
 
     cv2.setNumThreads(1)  # one race per core
     from race_control.estimate_error import across_gate_m, crossing_split, truth_at
     from race_control.offline import fly_offline
 
-    r = fly_offline(track, strategy, overrides, lighting=lighting, seed=seed, realism="real")
+    r = fly_offline(track, strategy, overrides, lighting=lighting, seed=seed, realism="real",
+                    realism_set=realism_set)
     crossings = []
     for c in crossing_split(r.events, r.estimate, r.trajectory, r.gate_poses):
         if c["error_m"] is None:    # the estimate or the truth does not tell there
@@ -88,12 +91,15 @@ def main(argv: list[str] | None = None) -> int:
     add_matrix_arguments(p, seeds="1-5", out="out/bench/crossings.json")
     p.add_argument("--set", action="append", default=[], metavar="KEY=V",
                    help="a controller parameter for every race (repeatable)")
+    p.add_argument("--realism-set", action="append", default=[], metavar="KEY=V",
+                   help="a realistic-sim parameter for every race (repeatable)")
     a = p.parse_args(argv)
     from race_control.cli import _kv
 
     overrides = dict(_kv(s) for s in a.set)
-    jobs = [(a.strategy, t, li, s, overrides) for li in a.lighting for t in a.track
-            for s in a.seeds]
+    realism_set = dict(_kv(s) for s in a.realism_set)
+    jobs = [(a.strategy, t, li, s, overrides, realism_set) for li in a.lighting
+            for t in a.track for s in a.seeds]
     races = fly_all(fly, jobs, a.jobs)
     table = [summary(races, li) for li in a.lighting]
     print(f"{'lighting':10s} {'races':>5s} {'gates %':>7s} {'cross':>5s} {'true':>6s} "
@@ -106,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
               f"{before:>24s}  {t['bias_error_mps']:8.3f}  {t['blind_median_s']:7.2f}")
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"overrides": overrides, "summary": table, "races": races},
+    out.write_text(json.dumps({"overrides": overrides, "realism_set": realism_set,
+                               "summary": table, "races": races},
                               indent=1) + "\n")
     print(f"-> {out}")
     return 0
