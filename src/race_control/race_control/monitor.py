@@ -23,7 +23,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Float64, Int32, String
 from std_srvs.srv import Trigger
@@ -127,8 +127,7 @@ class Monitor:
         n.create_subscription(Float64, "control_latency_ms",
                               lambda m: self._append(self.latency_ms, m.data), 200)
         n.create_subscription(PoseStamped, "gate_pose", self._on_gate_pose, DEEP_SENSOR_QOS)
-        n.create_subscription(CameraInfo, "camera_info", self._on_camera_info,
-                              qos_profile_sensor_data)
+        n.create_subscription(CameraInfo, "camera_info", self._on_camera_info, DEEP_SENSOR_QOS)
         if video:
             n.create_subscription(Image, "image_raw", self._on_image, DEEP_SENSOR_QOS)
 
