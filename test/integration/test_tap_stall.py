@@ -38,15 +38,6 @@ class _Sink:
         pass
 
 
-def _wait(condition, timeout_s: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.05)
-    return condition()
-
-
 def test_a_2_s_stall_of_the_tap_loses_no_camera_info_and_no_gates(probe, ros_domain):
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain)
@@ -58,8 +49,10 @@ def test_a_2_s_stall_of_the_tap_loses_no_camera_info_and_no_gates(probe, ros_dom
                                                qos_profile_sensor_data)
         gates_pub = probe.node.create_publisher(PoseArray, f"{NS}/gates",
                                                 qos_profile_sensor_data)
-        assert _wait(lambda: tap.publisher_count("camera_info") and tap.publisher_count("gates")
-                     and info_pub.get_subscription_count() and gates_pub.get_subscription_count())
+        assert probe.wait_for(lambda: tap.publisher_count("camera_info")
+                              and tap.publisher_count("gates")
+                              and info_pub.get_subscription_count()
+                              and gates_pub.get_subscription_count(), 10.0)
         # the tap's thread is stalled (nothing spins its node) while 2 s of 10 Hz arrive
         for i in range(1, SENT + 1):
             info, gates = CameraInfo(), PoseArray()
