@@ -334,6 +334,15 @@
     # (bench_velocity_input.py). Measured under real, 180 races: daylight +1.5, artificial -3.6
     # points of gates, inside the noise; so not the default
     racing_line.extrapolate_telemetry: false
+    # filter the Tello's velocity between and at its state messages (10 Hz, whole dm/s) on the
+    # commands sent (race_control.tello_velocity: the rc response predicts it, each message
+    # corrects it, the rounding its noise), not hold the last message (false) or carry that
+    # message on (extrapolate_telemetry)
+    racing_line.track_telemetry_velocity: false
+    # ... the state message's velocity noise, per axis (whole dm/s: 0.029 rms)
+    racing_line.telemetry_velocity_noise_mps: 0.03
+    # ... what the rc response misses of the Tello's velocity, per axis, m/s per sqrt(s)
+    racing_line.telemetry_model_noise_mps: 0.1
     # fuse a sighting at its capture instant: go back to the filter's state then, update, and
     # dead-reckon again on the telemetry since (exact; it learns a wandering flow bias the
     # default cannot). Off: the innovation of then corrects the state of now with the

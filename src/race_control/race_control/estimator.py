@@ -56,6 +56,8 @@ import numpy as np
 
 from tello_common.params import param
 
+from .tello_velocity import TelloVelocityTracker
+
 if TYPE_CHECKING:   # no import at run time: the strategies import this module
     from .strategies.base import GateObservation, VelocityCommand
 
@@ -185,6 +187,17 @@ class EstimatorConfig:
         "while the drone weaves, 0.04-0.07 m/s rms off beyond the flow bias, 0.02-0.04 "
         "carried on (bench_velocity_input.py). Measured under real, 180 races: daylight "
         "+1.5, artificial -3.6 points of gates, inside the noise; so not the default")
+    track_telemetry_velocity: bool = param(
+        False, "filter the Tello's velocity between and at its state messages (10 Hz, whole "
+        "dm/s) on the commands sent (race_control.tello_velocity: the rc response predicts "
+        "it, each message corrects it, the rounding its noise), not hold the last message "
+        "(false) or carry that message on (extrapolate_telemetry)")
+    telemetry_velocity_noise_mps: float = param(
+        0.03, "... the state message's velocity noise, per axis (whole dm/s: 0.029 rms)",
+        (0.0, 1.0))
+    telemetry_model_noise_mps: float = param(
+        0.1, "... what the rc response misses of the Tello's velocity, per axis, m/s per "
+        "sqrt(s)", (0.0, 5.0))
     rewind_sightings: bool = param(
         False, "fuse a sighting at its capture instant: go back to the filter's state then, "
         "update, and dead-reckon again on the telemetry since (exact; it learns a wandering "
@@ -198,7 +211,8 @@ class EstimatorConfig:
                      "command_velocity_noise_mps", "yaw_rate_noise_radps", "bias_sigma_mps",
                      "bias_correlation_s", "gyro_bias_correlation_s", "height_noise_m",
                      "gate_position_noise_m",
-                     "gate_yaw_noise_rad", "gate_chi2", "telemetry_timeout_s", "history_s"):
+                     "gate_yaw_noise_rad", "gate_chi2", "telemetry_timeout_s", "history_s",
+                     "telemetry_velocity_noise_mps", "telemetry_model_noise_mps"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be > 0, got {value!r}")
@@ -266,6 +280,11 @@ class PoseEstimator:
         self._telemetry: Telemetry | None = None
         self._yaw_rate = 0.0
         self._commands: deque[tuple[float, np.ndarray]] = deque()
+        c = self.config
+        self._velocity = (TelloVelocityTracker(c.telemetry_velocity_noise_mps,
+                                               c.telemetry_model_noise_mps, self.dead_time_s,
+                                               self.response_time_s)
+                          if c.track_telemetry_velocity else None)
         self.accepted = 0
         self.rejected = 0
         self.relocated = 0
@@ -393,6 +412,12 @@ class PoseEstimator:
         carried on to t through the rc response to the commands sent (`carry_velocity_on`).
         """
         tel = self._telemetry
+        if self._velocity is not None and self._velocity.started:
+            t = tel.stamp_s if t is None else t
+            since = self._velocity.source_stamp(t)
+            if since is not None:
+                return self._velocity.at(t, self.commands_since(since - self.dead_time_s),
+                                         max(self.rc_gain, 0.3))
         v = tel.velocity_body_mps[:2].astype(float)
         if not self.config.extrapolate_telemetry or t is None or t <= tel.stamp_s:
             return v
@@ -522,6 +547,13 @@ class PoseEstimator:
                 # the prediction since prev turned at the rate of the interval before it
                 self.x[YAW] = wrap(self.x[YAW] + turned - self._yaw_rate * interval)
             self._yaw_rate = turned / interval
+        if self._velocity is not None and not self._replaying:
+            since = self._velocity.source_stamp(tel.stamp_s)
+            self._velocity.measure(
+                tel.stamp_s, tel.velocity_body_mps[:2],
+                self.commands_since((since if since is not None else tel.stamp_s)
+                                    - self.dead_time_s), max(self.rc_gain, 0.3),
+                self._yaw_rate)
         self._telemetry = tel
         if self.t is not None and tel.height_m is not None and math.isfinite(tel.height_m):
             h_jac = np.zeros((1, N_STATE))
