@@ -3,10 +3,13 @@
     .venv/bin/python test/benchmarks/bench_crossings.py           # seeds 1-5, 3 tracks, 2 lights
     .venv/bin/python test/benchmarks/bench_crossings.py --set racing_line.sigma_k=1.5
     .venv/bin/python test/benchmarks/bench_crossings.py --realism-set calibration_mismatch=0
+    .venv/bin/python test/benchmarks/bench_crossings.py --frame-clock 0.15
 
 Flies each race in the lock-step loop (race_control.offline, one per core; the parameter
 files plus any `--set`; the realistic sim plus any `--realism-set`: what the spread would be
-with that part of reality removed) and, at every gate crossing or bar hit, splits where the
+with that part of reality removed; with `--frame-clock`, every sighting carries the capture
+instant a frame clock gives, race_control.offline's `frame_clock_min_latency_s`) and, at
+every gate crossing or bar hit, splits where the
 drone was across the gate (estimate_error.crossing_split, right of the centre; rms over the
 crossings, per lighting, cm):
 - `true`: where it was (the referee's);
@@ -31,9 +34,9 @@ from race_matrix import add_matrix_arguments, fly_all
 BEFORE_S = (1.0, 0.5, 0.25)
 
 
-def fly(job: tuple[str, str, str, int, dict, dict]) -> dict:
+def fly(job: tuple[str, str, str, int, dict, dict, float | None]) -> dict:
     """Fly one race; return every crossing's split and what led up to it."""
-    strategy, track, lighting, seed, overrides, realism_set = job
+    strategy, track, lighting, seed, overrides, realism_set, frame_clock = job
     import cv2
 
     cv2.setNumThreads(1)  # one race per core
@@ -41,7 +44,7 @@ def fly(job: tuple[str, str, str, int, dict, dict]) -> dict:
     from race_control.offline import fly_offline
 
     r = fly_offline(track, strategy, overrides, lighting=lighting, seed=seed, realism="real",
-                    realism_set=realism_set)
+                    realism_set=realism_set, frame_clock_min_latency_s=frame_clock)
     crossings = []
     for c in crossing_split(r.events, r.estimate, r.trajectory, r.gate_poses):
         if c["error_m"] is None:    # the estimate or the truth does not tell there
@@ -93,12 +96,15 @@ def main(argv: list[str] | None = None) -> int:
                    help="a controller parameter for every race (repeatable)")
     p.add_argument("--realism-set", action="append", default=[], metavar="KEY=V",
                    help="a realistic-sim parameter for every race (repeatable)")
+    p.add_argument("--frame-clock", type=float, default=None, metavar="MIN_LATENCY_S",
+                   help="each sighting carries its capture instant by a frame clock "
+                   "(tello_common.frame_clock) with this smallest latency")
     a = p.parse_args(argv)
     from race_control.cli import _kv
 
     overrides = dict(_kv(s) for s in a.set)
     realism_set = dict(_kv(s) for s in a.realism_set)
-    jobs = [(a.strategy, t, li, s, overrides, realism_set) for li in a.lighting
+    jobs = [(a.strategy, t, li, s, overrides, realism_set, a.frame_clock) for li in a.lighting
             for t in a.track for s in a.seeds]
     races = fly_all(fly, jobs, a.jobs)
     table = [summary(races, li) for li in a.lighting]
@@ -113,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"overrides": overrides, "realism_set": realism_set,
+                               "frame_clock_min_latency_s": a.frame_clock,
                                "summary": table, "races": races},
                               indent=1) + "\n")
     print(f"-> {out}")

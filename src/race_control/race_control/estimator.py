@@ -671,7 +671,8 @@ class PoseEstimator:
             return SightingResult(False, -1, math.inf)
         self.predict(max(self.t, obs.stamp_s))
         now = self.t
-        t_then = obs.stamp_s - self.latency_s
+        t_then = (obs.capture_s if obs.capture_s is not None and math.isfinite(obs.capture_s)
+                  else obs.stamp_s - self.latency_s)
         before = self.x[:2].copy()
         saved = (self.t, self.x.copy(), self.P.copy(), self._telemetry, self._yaw_rate)
         rewound = self._rewind_to(t_then) if self.config.rewind_sightings else None

@@ -202,12 +202,18 @@ def fly_offline(
     files: ParamsSnapshot | None = None,
     record_observations: bool = False,
     truth_in_estimate: Sequence[str] = (),
+    frame_clock_min_latency_s: float | None = None,
 ) -> OfflineResult:
     """Fly one race in lock step (see the module docstring).
 
     `truth_in_estimate` (racing_line, sim only): parts of the pose estimate replaced by the
     sim's truth before every control step, with no uncertainty left (TRUTH_PARTS:
     position, heading, flow_bias): what the race would be with that part known exactly.
+
+    `frame_clock_min_latency_s` (not None): every sighting carries its capture instant as a
+    frame clock (tello_common.frame_clock) puts it, from the frames' arrivals and their numbers
+    in the stream (the sim's capture grid: what an H.264 frame_num would count), the smallest
+    latency taken as this. What a driver that numbers its frames would give the estimator.
     """
     from gate_perception.config import config_for_track
     from gate_perception.detector import GateDetector
@@ -276,11 +282,31 @@ def fly_offline(
     pitch, offset = float(values["camera_pitch_rad"]), float(values["camera_offset_m"])
     wall0 = time.monotonic()
     bias_log: deque[tuple[float, np.ndarray]] = deque()  # flow_bias_at_sightings: (t, body bias)
+    clock = None
+    if frame_clock_min_latency_s is not None:
+        from tello_common.frame_clock import FrameClock
+        clock = FrameClock(world.image_period_s, frame_clock_min_latency_s)
+
+    def clocked(frames):
+        """Return the frames that arrived, each with its capture instant by the clock or None."""
+        out_frames = []
+        for frame in frames:
+            if frame.image is None:
+                continue   # lost on the way: it never arrives
+            when = None
+            if clock is not None:
+                number = round(frame.capture_s / world.image_period_s)
+                when = clock.capture_s(number, frame.stamp_s)
+            out_frames.append((frame, when))
+        return out_frames
+
     world.takeoff()
     dt = 1.0 / rate_hz
     while world.t < 6.0 and world.state.status != "flying":
         world.step(dt)
-        world.pop_frames()
+        frames = world.pop_frames()
+        if clock is not None:
+            clocked(frames)     # the clock learns from every frame that arrives
     t_start = world.t
     done_at: float | None = None
     s.reset(world.t)
@@ -294,9 +320,7 @@ def fly_offline(
             bias_log.append((world.t, _body_bias(world)))
             while len(bias_log) > 2 and bias_log[1][0] <= world.t - 2.0:
                 bias_log.popleft()
-        for frame in world.pop_frames():
-            if frame.image is None:
-                continue
+        for frame, captured in clocked(world.pop_frames()):
             result = detector.detect(frame.image)
             if result.chosen is not None:
                 q = result.chosen.quaternion_xyzw()
@@ -307,6 +331,8 @@ def fly_offline(
                     pitch,
                     offset,
                 )
+                if captured is not None:
+                    gate = replace(gate, capture_s=captured)
                 if "flow_bias_at_sightings" in truth:
                     seen_bias = next((b for t, b in reversed(bias_log)
                                       if t <= frame.capture_s), bias_log[0][1])

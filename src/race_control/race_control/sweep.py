@@ -56,6 +56,9 @@ class RaceSpec:
     realism_set: tuple[tuple[str, Any], ...] = ()
     #: detector (DetectorConfig) field overrides, sorted pairs, e.g. (("frame_cue", True),)
     detector_set: tuple[tuple[str, Any], ...] = ()
+    #: each sighting carries its capture instant by a frame clock with this smallest latency
+    #: (fly_offline's frame_clock_min_latency_s); None: the estimator's latency_s
+    frame_clock_min_latency_s: float | None = None
     #: the sweep's parameter files (None: read them when the race starts); not in the key,
     #: which names the race, not the files' values: `params_sha` in the row does that
     params: ParamsSnapshot | None = field(default=None, compare=False)
@@ -75,6 +78,8 @@ class RaceSpec:
                 d[name] = dict(d[name])
             else:
                 del d[name]  # races without settings keep the keys they had
+        if d["frame_clock_min_latency_s"] is None:
+            del d["frame_clock_min_latency_s"]
         return d
 
 
@@ -100,6 +105,8 @@ class Matrix:
     realism_set: Mapping[str, Any] = field(default_factory=dict)
     #: detector field overrides applied to every race (RaceSpec.detector_set)
     detector_set: Mapping[str, Any] = field(default_factory=dict)
+    #: RaceSpec.frame_clock_min_latency_s of every race
+    frame_clock_min_latency_s: float | None = None
 
     def races(self) -> list[RaceSpec]:
         """Every race of the matrix."""
@@ -123,6 +130,7 @@ class Matrix:
                         timeout_s=self.timeout_s,
                         realism_set=tuple(sorted(self.realism_set.items())),
                         detector_set=tuple(sorted(self.detector_set.items())),
+                        frame_clock_min_latency_s=self.frame_clock_min_latency_s,
                     )
                 )
         return out
@@ -151,6 +159,7 @@ def run_race(spec: RaceSpec) -> dict[str, Any]:
             realism_set=dict(spec.realism_set),
             detector_params=dict(spec.detector_set),
             files=params,
+            frame_clock_min_latency_s=spec.frame_clock_min_latency_s,
         )
     except Exception as exc:  # noqa: BLE001 - a bad race must not end the sweep; its row says why
         row.update(

@@ -10,6 +10,7 @@ tello-race tune  --strategy S [--track T ...] [--seeds 1-4] [--holdout-seeds 101
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 import sys
@@ -136,6 +137,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="a detector setting for every race, e.g. frame_cue=true (repeatable)",
     )
     s.add_argument(
+        "--frame-clock",
+        dest="frame_clock",
+        type=float,
+        default=None,
+        metavar="MIN_LATENCY_S",
+        help="each sighting carries its capture instant as a frame clock puts it "
+        "(tello_common.frame_clock, this smallest latency), not the stamp minus latency_s",
+    )
+    s.add_argument(
         "--by",
         default="realism,strategy,lighting",
         help="summary groups, comma-separated race fields",
@@ -178,6 +188,11 @@ def sweep_main(args) -> int:
         reason = _check_realism(args.realism, dict(args.realism_set))
     if not reason:
         reason = _check_detector(dict(args.detector_set))
+    if not reason and args.frame_clock is not None and not (
+            math.isfinite(args.frame_clock) and 0.0 <= args.frame_clock < 5.0):
+        reason = f"--frame-clock {args.frame_clock}: a smallest latency in [0, 5) s"
+    if not reason and args.frame_clock is not None and set(args.strategy) != {"racing_line"}:
+        reason = "--frame-clock: only racing_line's estimator takes capture instants"
     if reason:
         print(f"tello-race sweep: {reason}", file=sys.stderr)
         return EXIT_CONFIG
@@ -192,6 +207,7 @@ def sweep_main(args) -> int:
         timeout_s=args.timeout,
         realism_set=dict(args.realism_set),
         detector_set=dict(args.detector_set),
+        frame_clock_min_latency_s=args.frame_clock,
     )
     out = Path(args.out)
     try:

@@ -224,6 +224,11 @@ class SimWorld:
         self._rc_deadline_t = math.inf if rc.is_zero else self.t + self.config.rc_timeout_s
 
     @property
+    def image_period_s(self) -> float:
+        """The camera's frame period: frame n is captured at n times it."""
+        return self._image_period
+
+    @property
     def camera_pitch_rad(self) -> float:
         """The camera's true mount pitch (+ down): the configured one plus the drawn unknown."""
         return self.config.camera_pitch_rad + math.radians(self.draw.camera_pitch_deg)

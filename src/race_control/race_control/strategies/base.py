@@ -62,6 +62,9 @@ class GateObservation:
     stamp_s: float  # image stamp (when the frame became available)
     position_m: np.ndarray  # gate centre in base_link: x forward, y left, z up
     yaw_rad: float  # gate normal (direction of flight through it) relative to the heading, CCW +
+    #: when the camera took the frame, where known (a frame clock, tello_common.frame_clock);
+    #: None: the estimator takes the frame as its `latency_s` old
+    capture_s: float | None = None
 
     @property
     def distance_m(self) -> float:
