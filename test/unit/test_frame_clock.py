@@ -66,3 +66,21 @@ def test_a_sighting_with_its_capture_instant_is_fused_there_not_latency_s_before
 
     assert error_m(True) < 0.02
     assert error_m(False) > 0.1
+
+
+def test_the_offline_race_hands_the_estimator_each_sighting_with_its_capture_instant():
+    """Under real the latency wanders in 0.15-0.35 s: each clocked sighting is that late."""
+    from race_control.offline import fly_offline
+
+    def sightings(clock):
+        r = fly_offline("three_gates.yaml", "racing_line", {}, lighting="daylight", seed=1,
+                        timeout_s=1.0, realism="real", record_observations=True,
+                        frame_clock_min_latency_s=clock)
+        return [obs for obs, _, _ in r.observations]
+
+    clocked = sightings(0.15)
+    assert len(clocked) > 10
+    late = [obs.stamp_s - obs.capture_s for obs in clocked]
+    assert min(late) >= 0.15 - 1e-9 and max(late) <= 0.35 + 0.05
+    assert max(late) - min(late) > 0.02          # the wander is seen, not one fixed latency
+    assert all(obs.capture_s is None for obs in sightings(None))

@@ -259,6 +259,22 @@ def test_detector_settings_reach_the_spec_and_bad_ones_are_exit_2(tmp_path, caps
     assert not (tmp_path / "races.jsonl").exists()
 
 
+def test_a_frame_clock_is_part_of_the_key_and_a_bad_one_is_exit_2(tmp_path, capsys) -> None:
+    plain = RaceSpec("racing_line", "three_gates.yaml", realism="real", seed=1)
+    clocked = RaceSpec("racing_line", "three_gates.yaml", realism="real", seed=1,
+                       frame_clock_min_latency_s=0.15)
+    assert plain.key() == "00e5394fc0e72d46" and clocked.key() != plain.key()
+    assert "frame_clock_min_latency_s" not in plain.as_dict()
+    assert clocked.as_dict()["frame_clock_min_latency_s"] == 0.15
+    m = Matrix(("racing_line",), ("t",), realisms=("real",), frame_clock_min_latency_s=0.2)
+    assert all(r.frame_clock_min_latency_s == 0.2 for r in m.races())
+    for argv, named in ((["--strategy", "racing_line", "--frame-clock", "-0.1"], "[0, 5)"),
+                        (["--strategy", "gate_frame", "--frame-clock", "0.15"], "racing_line")):
+        assert sweep_main(["sweep", *argv, "--out", str(tmp_path), "--quiet"]) == 2
+        assert named in capsys.readouterr().err
+    assert not (tmp_path / "races.jsonl").exists()
+
+
 def test_the_parameter_files_are_read_once_and_a_resume_with_other_files_is_refused(
     tmp_path, monkeypatch, capsys
 ) -> None:
