@@ -191,7 +191,10 @@ class EstimatorConfig:
         False, "filter the Tello's velocity between and at its state messages (10 Hz, whole "
         "dm/s) on the commands sent (race_control.tello_velocity: the rc response predicts "
         "it, each message corrects it, the rounding its noise), not hold the last message "
-        "(false) or carry that message on (extrapolate_telemetry)")
+        "(false) or carry that message on (extrapolate_telemetry): 0.02-0.025 m/s rms off, "
+        "against 0.045-0.05 held and 0.03 carried (bench_velocity_input.py). Measured under "
+        "real, 180 races: artificial -3.8, daylight +1.5 points of gates, inside the noise; so "
+        "not the default")
     telemetry_velocity_noise_mps: float = param(
         0.03, "... the state message's velocity noise, per axis (whole dm/s: 0.029 rms)",
         (0.0, 1.0))
