@@ -397,13 +397,19 @@ def test_the_heading_follows_the_tellos_yaw_through_a_turn_without_lag():
     assert worst_lag_deg(False) > 2.5
 
 
-def test_between_state_messages_the_velocity_follows_the_commands_not_the_last_message():
-    """extrapolate_telemetry: a step in the command, read back at 10 Hz in whole dm/s.
+@pytest.mark.parametrize("option, worst_mps", [
+    ("extrapolate_telemetry", 0.08),        # the rounding: half a dm/s per axis
+    ("track_telemetry_velocity", 0.06),     # race_control.tello_velocity: less than that
+])
+def test_between_state_messages_the_velocity_follows_the_commands_not_the_last_message(
+        option, worst_mps):
+    """A step in the command, read back at 10 Hz in whole dm/s.
 
     The Tello's own velocity estimate follows a forward/left command of 0.8 / -0.4 m/s after
     a 0.3 s dead time with a 0.2 s lag (what racing_line's dead_time_s and response_time_s
     say). Held, the last message is up to 0.1 s old while the drone accelerates at up to
-    4 m/s^2; carried on through that response, only the dm/s rounding is left.
+    4 m/s^2; carried on through that response (extrapolate_telemetry), only the dm/s rounding
+    is left; filtered on it (track_telemetry_velocity), less than the rounding.
     """
     dead, lag = 0.3, 0.2
     command = VelocityCommand(forward_mps=0.8, left_mps=-0.4)
@@ -415,7 +421,7 @@ def test_between_state_messages_the_velocity_follows_the_commands_not_the_last_m
         return np.array([0.8, -0.4]) * (1.0 - math.exp(-(t - step_at - dead) / lag))
 
     def worst_error_mps(on: bool) -> float:
-        est = PoseEstimator(EstimatorConfig(extrapolate_telemetry=on), dead_time_s=dead,
+        est = PoseEstimator(EstimatorConfig(**{option: on}), dead_time_s=dead,
                             response_time_s=lag)
         est.reset(0.0, [0.0, 0.0, 1.0], 0.0)
         est.on_command(VelocityCommand(), 0.0)
@@ -430,7 +436,7 @@ def test_between_state_messages_the_velocity_follows_the_commands_not_the_last_m
             worst = max(worst, float(np.linalg.norm(v - tello_velocity(t))))
         return worst
 
-    assert worst_error_mps(True) < 0.08       # the rounding: half a dm/s per axis
+    assert worst_error_mps(True) < worst_mps
     assert worst_error_mps(False) > 0.3       # a held message in the steepest 0.1 s
 
 

@@ -6,8 +6,6 @@ import math
 import numpy as np
 import pytest
 
-from race_control.estimator import EstimatorConfig, PoseEstimator, Telemetry
-from race_control.strategies.base import VelocityCommand
 from race_control.tello_velocity import TelloVelocityTracker
 
 DEAD, LAG = 0.3, 0.2
@@ -110,29 +108,3 @@ def test_an_old_instant_reads_the_same_after_newer_messages_and_a_replay_is_igno
 def test_a_bad_noise_or_response_is_rejected_by_name(field, value):
     with pytest.raises(ValueError, match=field):
         _tracker(**{field: value})
-
-
-def test_the_pose_filter_dead_reckons_on_the_tracked_velocity_when_told_to():
-    """track_telemetry_velocity: the estimator's velocity between messages is the tracker's."""
-    step_at = 1.0
-    command = VelocityCommand(forward_mps=0.8, left_mps=-0.4)
-    commands = [(0.0, np.zeros(4)), (step_at, np.array([0.8, -0.4, 0.0, 0.0]))]
-    times, body = _tello(commands, 1.0, 0.0, 3.0)
-
-    def worst_error_mps(on: bool) -> float:
-        est = PoseEstimator(EstimatorConfig(track_telemetry_velocity=on), dead_time_s=DEAD,
-                            response_time_s=LAG)
-        est.reset(0.0, [0.0, 0.0, 1.0], 0.0)
-        est.on_command(VelocityCommand(), 0.0)
-        est.on_command(command, step_at)
-        worst = 0.0
-        for k, (t, v) in enumerate(zip(times[9::10], body[9::10]), start=1):
-            if k % 10 == 0:
-                reading = np.round(v * 10.0) / 10.0
-                est.on_telemetry(Telemetry(t, np.array([*reading, 0.0]), 0.0, height_m=1.0))
-            if t > 0.5:
-                worst = max(worst, float(np.linalg.norm(est.velocity_world_mps(t)[:2] - v)))
-        return worst
-
-    assert worst_error_mps(True) < 0.06
-    assert worst_error_mps(False) > 0.3
